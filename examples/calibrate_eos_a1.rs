@@ -1,9 +1,9 @@
 //! Calibrates the EOS A-1 reference model against the three UNCOMPENSATED rows of the
 //! report (MODIS-T, AMSU, MLS: 12 numbers), and nothing else.
 //!
-//! Knobs, two per disturbance, both of the disturbance (the model's shapes stay at their
-//! physically bounded defaults: the bus-inertia bound leaves no room to raise the array
-//! mode at the bus locations):
+//! Knobs, two per disturbance, both of the disturbance (the model stays at its defaults:
+//! its mode shapes follow from the mass model and the physical rules of
+//! docs/eos-a1-model.md, not from this calibration):
 //! * MODIS-T: the diffuser inertia (scales the whole response) and the accelerate/decelerate
 //!   time (how strongly the torque steps excite the 0.208 Hz array mode);
 //! * AMSU: the mirror inertia and the Earth-view step move time (the high-frequency content),
@@ -95,7 +95,7 @@ fn main() {
             2.0,
             [0.4698, 1.0047, 1.9449, 2.4977],
             "accel_s",
-            vec![1.0, 2.0, 3.0, 5.0, 10.0],
+            vec![0.5, 0.75, 1.0, 1.5, 2.0],
             0.0,
         ),
         (

@@ -431,12 +431,12 @@ pub struct EosA1Params {
 
 impl Default for EosA1Params {
     fn default() -> Self {
-        // Mode 22: the bus rotates rigidly at 0.208 Hz, so every roll DOF has the hub
-        // coefficient 5.0e-3 (implied effective inertia ~29,700 kg m^2, 85 % of the
-        // array's roll inertia: the first out-of-plane mode of a wing whose mass is
-        // far from the root). NAVBASE and wheels sit on the same bus: the same value
-        // (collocated, so the ACS sees a minimum-phase mode), modest pitch/yaw.
-        let beta22 = 5.0e-3;
+        // Mode 22: the bus rotates rigidly at 0.208 Hz, so every roll DOF has the same hub
+        // coefficient, set from the mass model: the mode carries MODE22_ROLL_FRACTION of
+        // the wing's roll inertia (the first cantilever mode of a wing whose root is close
+        // to the roll axis; see that constant). NAVBASE and wheels sit on the same bus: the
+        // same value (collocated, so the ACS sees a minimum-phase mode), modest pitch/yaw.
+        let beta22 = 0.0; // set below from the mass model
         let mode22 = KeyMode {
             frequency_hz: 0.208,
             modis_t_roll: beta22,
@@ -481,14 +481,14 @@ impl Default for EosA1Params {
             navbase_pitch: 3.0e-4,
             navbase_yaw: 3.0e-4,
         };
-        EosA1Params {
+        let mut p = EosA1Params {
             mass_kg: 15_000.0,
             bus_length_m: 11.6,
             bus_diameter_m: 3.0,
-            array_mass_kg: 600.0,
-            array_span_m: 9.0,
+            array_mass_kg: 1300.0,
+            array_span_m: 15.0,
             array_chord_m: 5.0,
-            array_root_m: 3.0,
+            array_root_m: 2.0,
             appendage_mass_kg: 200.0,
             appendage_offset_m: 8.0,
             damping: 0.0015,
@@ -548,8 +548,42 @@ impl Default for EosA1Params {
             primary_background_bending: 3.0e-3,
             primary_torsion_onset_hz: 30.0,
             primary_bending_roll_factor: 0.2,
+        };
+        let mp = mass_properties(&p);
+        let beta22 = single_mode_hub_coefficient(
+            mp.inertia[0],
+            MODE22_ROLL_FRACTION * mp.appendage_inertia()[0],
+        );
+        let k = &mut p.mode22;
+        for c in [
+            &mut k.modis_t_roll,
+            &mut k.amsu_roll,
+            &mut k.mls_roll,
+            &mut k.rw_roll,
+            &mut k.ceres_base_roll,
+            &mut k.navbase_roll,
+        ] {
+            *c = beta22;
         }
+        p
     }
+}
+
+/// Share of the appendages' roll inertia (about the CG) that the default mode 22 carries.
+///
+/// The first cantilever mode of a uniform wing captures the fraction
+/// `(int y phi1)^2 / (int phi1^2 int y^2)` of the wing's rotary inertia about an axis at
+/// distance `y_root` from its root: 0.971 for `y_root = 0`, 0.905 at a quarter span
+/// (test `first_cantilever_mode_carries_most_of_the_rotary_inertia`). The default wing's
+/// root is 1.18 m from the roll axis through the CG, 0.08 of its 15 m span (0.95); 0.94
+/// leaves a little for the wing's stiff yoke and for modes 23 and 42.
+pub const MODE22_ROLL_FRACTION: f64 = 0.94;
+
+/// The hub coefficient of a single appendage mode of effective inertia `i_e` on a free
+/// body of total inertia `i_axis` about that axis: `beta = sqrt(i_e / (i_axis (i_axis - i_e)))`
+/// (the single-mode case of the hub identity in the module docs).
+pub fn single_mode_hub_coefficient(i_axis: f64, i_e: f64) -> f64 {
+    (i_e / (i_axis * (i_axis - i_e))).sqrt()
 }
 
 /// Mass properties derived from the three-body mass model (bus, array, appendage).
@@ -1230,6 +1264,52 @@ mod tests {
     }
 
     #[test]
+    fn first_cantilever_mode_carries_most_of_the_rotary_inertia() {
+        // Independent truth for MODE22_ROLL_FRACTION: the Euler-Bernoulli first mode of a
+        // uniform cantilever, phi(s) = cosh bs - cos bs - sigma (sinh bs - sin bs), b = 1.8751,
+        // projected on the rigid rotation y = y_root + s by Simpson's rule (2000 panels:
+        // error far below the 1e-3 the assertions need).
+        let fraction = |root: f64| {
+            let b: f64 = 1.875_104_068_711_961;
+            let sigma = (b.cosh() + b.cos()) / (b.sinh() + b.sin());
+            let n = 2000;
+            let (mut yp, mut pp, mut yy) = (0.0, 0.0, 0.0);
+            for i in 0..=n {
+                let s = i as f64 / n as f64;
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                let phi = (b * s).cosh() - (b * s).cos() - sigma * ((b * s).sinh() - (b * s).sin());
+                let y = root + s;
+                yp += w * y * phi;
+                pp += w * phi * phi;
+                yy += w * y * y;
+            }
+            yp * yp / (pp * yy)
+        };
+        // Published values of the root-axis case: effective rotary inertia 97.1 %.
+        assert!((fraction(0.0) - 0.971).abs() < 1e-3, "{}", fraction(0.0));
+        let p = EosA1Params::default();
+        let mp = mass_properties(&p);
+        let root = (p.array_root_m + mp.cg[1]) / p.array_span_m;
+        let f = fraction(root);
+        assert!(
+            f > MODE22_ROLL_FRACTION && f < MODE22_ROLL_FRACTION + 0.02,
+            "{root} {f}"
+        );
+        // And the default mode 22 is that share, through the single-mode formula.
+        let b = p.mode22.ceres_base_roll;
+        let i = mp.inertia[0];
+        let i_e = b * b * i * i / (1.0 + b * b * i);
+        let share = i_e / mp.appendage_inertia()[0];
+        assert!((share - MODE22_ROLL_FRACTION).abs() < 1e-12, "{share}");
+    }
+
+    #[test]
     fn mass_properties_match_a_brute_force_inertia_tensor() {
         // Independent truth: the full 3x3 tensor about the CG, summed body by body from
         // each body's own tensor plus m (|d|^2 1 - d d^T), with the CG found separately.
@@ -1250,12 +1330,12 @@ mod tests {
                 )),
             ),
             (
-                600.0,
-                Vector3::new(x_a, -7.5, 0.0),
+                1300.0,
+                Vector3::new(x_a, -9.5, 0.0),
                 Matrix3::from_diagonal(&Vector3::new(
-                    600.0 * 81.0 / 12.0,
-                    600.0 * 25.0 / 12.0,
-                    600.0 * 106.0 / 12.0,
+                    1300.0 * 225.0 / 12.0,
+                    1300.0 * 25.0 / 12.0,
+                    1300.0 * 250.0 / 12.0,
                 )),
             ),
             (200.0, Vector3::new(8.0, 0.0, 0.0), Matrix3::zeros()),
@@ -1287,9 +1367,9 @@ mod tests {
         }
         assert!((cg.x - mp.cg[0]).abs() < 1e-15 && (cg.y - mp.cg[1]).abs() < 1e-15);
         assert!((mp.hub_inertia[0] - (0.5 * bus * r * r + bus * cg.y * cg.y)).abs() < 1e-9);
-        // Order of magnitude the ACS design expects (roll ~5e4, pitch/yaw ~2e5 kg m^2).
+        // Order of magnitude the ACS design expects (roll ~1.5e5, pitch/yaw ~2-3e5 kg m^2).
         assert!(
-            mp.inertia[0] > 4e4 && mp.inertia[0] < 7e4,
+            mp.inertia[0] > 1.2e5 && mp.inertia[0] < 1.8e5,
             "roll {}",
             mp.inertia[0]
         );
