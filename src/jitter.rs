@@ -626,6 +626,47 @@ impl JitterBank {
         Ok(())
     }
 
+    /// Feeds `steps` samples of every case from rows of `stride` values laid out
+    /// `[case][step][stride]` (a backend's whole output chunk): the bank's channel `ch`
+    /// reads column `ch` of each row, the columns from `n_channels` on are skipped, so no
+    /// copy of the wanted columns is needed.
+    ///
+    /// Unlike [`push_chunk`](Self::push_chunk), the cases go to the current rayon pool
+    /// whatever the chunk size (callers that already run in a pool of their choice,
+    /// with a few hundred samples per case, gain from it). Each meter still sees its
+    /// own samples in order on one thread: the results are those of `push_chunk` on the
+    /// extracted columns, bit for bit, for any thread count.
+    ///
+    /// Errors (place `jitter bank: chunk`) if `stride < n_channels` or `data` is not
+    /// `n_cases * steps * stride` long.
+    pub fn push_rows_parallel(&mut self, data: &[f64], steps: usize, stride: usize) -> Result<()> {
+        let (b, p) = (self.n_cases, self.n_channels);
+        let want = b * steps * stride;
+        if stride < p || data.len() != want {
+            return Err(Error::input(
+                "jitter bank: chunk",
+                format!(
+                    "has {} values in rows of {stride}, expected {b} cases x {steps} steps x rows of at least {p} channels",
+                    data.len()
+                ),
+            ));
+        }
+        if steps == 0 {
+            return Ok(());
+        }
+        self.meters
+            .par_chunks_mut(p)
+            .zip(data.par_chunks(steps * stride))
+            .for_each(|(meters, case_data)| {
+                for (ch, meter) in meters.iter_mut().enumerate() {
+                    for row in case_data.chunks_exact(stride) {
+                        meter.push(row[ch]);
+                    }
+                }
+            });
+        Ok(())
+    }
+
     /// The meter of `case`, `channel`, if both are in range.
     pub fn meter(&self, case: usize, channel: usize) -> Option<&JitterMeter> {
         (case < self.n_cases && channel < self.n_channels)
@@ -951,6 +992,62 @@ mod tests {
         assert!(bank.results(b, 0).is_err() && bank.results(0, p).is_err());
         assert!(matches!(
             bank.push_chunk(&[0.0; 4], 1),
+            Err(Error::Input { .. })
+        ));
+    }
+
+    #[test]
+    fn parallel_row_push_matches_push_chunk_for_any_thread_count() {
+        // Rows of 4 values, of which the bank (2 channels) reads the first 2; uneven chunks.
+        let (b, p, stride, dt) = (7, 2, 4, 0.01);
+        let windows = [0.05, 0.3];
+        let mut seed = 11;
+        let chunks: Vec<(usize, Vec<f64>)> = [3, 0, 100, 1, 250]
+            .iter()
+            .map(|&steps| {
+                let rows: Vec<f64> = (0..b * steps * stride)
+                    .map(|_| lcg(&mut seed) - 0.5)
+                    .collect();
+                (steps, rows)
+            })
+            .collect();
+        let mut want = JitterBank::new(b, p, dt, &windows).unwrap();
+        for (steps, rows) in &chunks {
+            let cols: Vec<f64> = rows
+                .chunks_exact(stride)
+                .flat_map(|r| r[..p].to_vec())
+                .collect();
+            want.push_chunk(&cols, *steps).unwrap();
+        }
+        for threads in [1, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut got = JitterBank::new(b, p, dt, &windows).unwrap();
+            pool.install(|| {
+                for (steps, rows) in &chunks {
+                    got.push_rows_parallel(rows, *steps, stride).unwrap();
+                }
+            });
+            for c in 0..b {
+                for ch in 0..p {
+                    let (g, w) = (got.results(c, ch).unwrap(), want.results(c, ch).unwrap());
+                    for (g, w) in g.iter().zip(&w) {
+                        assert_eq!(g.peak_to_peak.to_bits(), w.peak_to_peak.to_bits());
+                        assert_eq!(g.rms.to_bits(), w.rms.to_bits());
+                    }
+                    assert_eq!(g, w, "{threads} threads, case {c} channel {ch}");
+                }
+            }
+        }
+        let mut bank = JitterBank::new(b, p, dt, &windows).unwrap();
+        assert!(matches!(
+            bank.push_rows_parallel(&[0.0; 7], 1, 1),
+            Err(Error::Input { .. })
+        ));
+        assert!(matches!(
+            bank.push_rows_parallel(&[0.0; 27], 1, 4),
             Err(Error::Input { .. })
         ));
     }

@@ -138,3 +138,39 @@ fn bad_arguments_are_exit_2_errors() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_figures_do_not_depend_on_the_thread_count() {
+    // The jitter check (bits: serde_json writes the shortest repr that round-trips) of the
+    // same run on 1 and 2 threads, f64 and f32; the unit tests compare every jitter figure.
+    let run = |threads: &str, precision: &str| {
+        let o = mmcsim(&[
+            "bench",
+            "--json",
+            "--threads",
+            threads,
+            "--precision",
+            precision,
+            "--cases",
+            "6",
+            "--modes",
+            "40",
+            "--steps",
+            "1500",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["threads"].as_u64(), Some(threads.parse().unwrap()));
+        if cfg!(target_os = "linux") {
+            let (cpu, per_cpu) = (
+                v["cpu_s"].as_f64().unwrap(),
+                v["case_mode_steps_per_cpu_s"].as_f64().unwrap(),
+            );
+            assert!((per_cpu * cpu / (6.0 * 40.0 * 1500.0) - 1.0).abs() < 1e-9);
+        }
+        v["los_jitter_1s_max"].as_f64().unwrap().to_bits()
+    };
+    for precision in ["f64", "f32"] {
+        assert_eq!(run("1", precision), run("2", precision), "{precision}");
+    }
+}

@@ -20,6 +20,9 @@
 use std::time::Instant;
 
 use crate::acs::{AcsBank, AcsDesign, AcsParams};
+use rayon::prelude::*;
+
+use crate::backend::cpu::thread_pool;
 use crate::backend::{Backend, BatchSpec, Precision, Quantity, Shapes};
 use crate::cli::run::BackendArgs;
 use crate::discretize::Hold;
@@ -110,6 +113,11 @@ pub struct BenchReport {
     pub share_of_limit: Option<f64>,
     /// The peak the limit assumed.
     pub peak: Option<FmaPeak>,
+    /// CPU seconds all threads of the process spent in the closed-loop run (Linux; `None`
+    /// elsewhere): on a shared machine, where the wall time depends on the other load.
+    pub cpu_s: Option<f64>,
+    /// `B x N x T / cpu_s`: the rate per CPU-second.
+    pub case_mode_steps_per_cpu_s: Option<f64>,
     /// Peak resident set size of the process (VmHWM), bytes; `None` off Linux.
     pub peak_rss_bytes: Option<u64>,
     /// Largest 1 s peak-to-peak LOS jitter over cases and both LOS rows (a finiteness check), rad.
@@ -205,13 +213,78 @@ pub fn eos_like_spec(cases: usize, modes: usize) -> BatchSpec {
     }
 }
 
-/// The open-loop inputs at step `k` of case `c`, N m: disturbances as a few sines (reaction
-/// wheel, cryocooler, scan-mirror-like frequencies), gimbal torques as slow sines.
+/// Frequencies of the open-loop channels, Hz: disturbances (reaction wheel, cryocooler,
+/// scan-mirror-like), then the two gimbal torques (slow).
+const INPUT_HZ: [f64; WHEEL0] = [3.2, 17.0, 45.5, 0.3, 0.7];
+/// Amplitudes of the open-loop channels, N m.
+const INPUT_AMP: [f64; WHEEL0] = [0.05, 0.02, 0.01, 0.5, 0.3];
+
+/// The phase of open-loop channel `ch` of case `c` at step `k`, rad.
+fn input_phase(c: usize, k: usize, ch: usize) -> f64 {
+    2.0 * std::f64::consts::PI * INPUT_HZ[ch] * (k as f64 * DT) + 0.1 * c as f64
+}
+
+/// The open-loop inputs at step `k` of case `c`, N m, by direct evaluation of the sine
+/// (the truth [`OpenLoopInputs`] is tested against).
+#[cfg(test)]
 fn open_loop_input(c: usize, k: usize, ch: usize) -> f64 {
-    const HZ: [f64; 5] = [3.2, 17.0, 45.5, 0.3, 0.7];
-    const AMP: [f64; 5] = [0.05, 0.02, 0.01, 0.5, 0.3];
-    let t = k as f64 * DT;
-    AMP[ch] * (2.0 * std::f64::consts::PI * HZ[ch] * t + 0.1 * c as f64).sin()
+    INPUT_AMP[ch] * input_phase(c, k, ch).sin()
+}
+
+/// The open-loop inputs (disturbances as a few sines, gimbal torques as slow sines),
+/// sampled per case and step without a `sin` per sample.
+///
+/// Angle addition from the chunk's first step: with `theta_0` the phase of case `c`,
+/// channel `ch` at step `k0` (one `sin_cos` per case, channel and chunk) and the table
+/// `(cos, sin)(2 pi f s h)` for `s = 0..=max_steps` (per channel, built once),
+/// `sin(theta_0 + 2 pi f s h) = sin(theta_0) cos(.) + cos(theta_0) sin(.)`: two
+/// multiplies and an add per sample. Each chunk restarts from a directly evaluated
+/// phase, so nothing accumulates over the run: every sample is within a few ulps of the
+/// amplitude of the direct `sin` (the phase's own rounding aside, tested).
+struct OpenLoopInputs {
+    /// `[channel][s]`: `(cos, sin)` of the phase advance over `s` steps.
+    rot: Vec<Vec<(f64, f64)>>,
+}
+
+impl OpenLoopInputs {
+    /// The tables for chunks of up to `max_steps` steps.
+    fn new(max_steps: usize) -> Self {
+        let rot = (0..WHEEL0)
+            .map(|ch| {
+                (0..=max_steps)
+                    .map(|s| {
+                        let (sin, cos) =
+                            (2.0 * std::f64::consts::PI * INPUT_HZ[ch] * (s as f64 * DT)).sin_cos();
+                        (cos, sin)
+                    })
+                    .collect()
+            })
+            .collect();
+        Self { rot }
+    }
+
+    /// Writes channels `0..WHEEL0` of the `steps + 1` rows of `rows` (`[s][N_INPUTS]`,
+    /// steps `step0 ..= step0 + steps`) of case `c`; the wheel channels are left alone.
+    fn fill_case(&self, c: usize, step0: usize, steps: usize, rows: &mut [f64]) {
+        for (ch, rot) in self.rot.iter().enumerate() {
+            let (s0, c0) = input_phase(c, step0, ch).sin_cos();
+            let (s0, c0) = (INPUT_AMP[ch] * s0, INPUT_AMP[ch] * c0);
+            for (row, &(cr, sr)) in rows.chunks_exact_mut(N_INPUTS).zip(&rot[..=steps]) {
+                row[ch] = s0 * cr + c0 * sr;
+            }
+        }
+    }
+}
+
+/// Nanoseconds this process's threads have run on a CPU (`/proc/self/task/*/schedstat`),
+/// `None` off Linux.
+fn process_cpu_ns() -> Option<u64> {
+    let dir = std::fs::read_dir("/proc/self/task").ok()?;
+    Some(
+        dir.filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
+            .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+            .sum(),
+    )
 }
 
 /// Runs the workload on `backend`: `cases x modes`, `steps` steps, ACS closed every 100 steps.
@@ -221,6 +294,22 @@ pub fn run_bench(
     modes: usize,
     steps: usize,
 ) -> Result<BenchReport> {
+    run_bench_jitter(backend, cases, modes, steps).map(|(r, _)| r)
+}
+
+/// [`run_bench`], also returning the jitter bank the LOS rows streamed into
+/// (`cases x 2` meters, 0.1 s and 1 s windows).
+///
+/// The per-case work around the backend (the open-loop input samples and the jitter
+/// update) runs in a rayon pool of the backend's thread count, in parallel over cases:
+/// each case's numbers are computed by one thread in a fixed order, so the results are
+/// the same, bit for bit, for any thread count.
+pub fn run_bench_jitter(
+    backend: &dyn Backend,
+    cases: usize,
+    modes: usize,
+    steps: usize,
+) -> Result<(BenchReport, JitterBank)> {
     for (opt, v) in [("--cases", cases), ("--modes", modes), ("--steps", steps)] {
         if v == 0 {
             return Err(Error::input(opt, "must be at least 1"));
@@ -233,50 +322,56 @@ pub fn run_bench(
     let t0 = Instant::now();
     let mut batch = backend.create_batch(&spec)?;
     let setup_s = t0.elapsed().as_secs_f64();
+    // The CPU backends' thread count; a GPU backend's host side gets all cores.
+    let threads = match backend.info().threads {
+        0 => rayon::current_num_threads(),
+        t => t,
+    };
+    let pool = thread_pool(Some(threads))?.expect("a pool for Some(threads)");
 
-    let (m, p) = (N_INPUTS, N_OUTPUTS);
+    let m = N_INPUTS;
     let mut gyro = vec![0.0; 3 * cases];
     let mut torque = vec![0.0; 3 * cases];
-    let mut los = Vec::with_capacity(cases * CONTROL_STEPS * 2);
+    let cpu0 = process_cpu_ns();
     let t1 = Instant::now();
-    run_closed_loop(
-        batch.as_mut(),
-        steps,
-        CONTROL_STEPS,
-        |step0, n, buf| {
-            for c in 0..cases {
-                for s in 0..=n {
-                    let row = &mut buf[(c * (n + 1) + s) * m..(c * (n + 1) + s + 1) * m];
-                    for (ch, v) in row[..WHEEL0].iter_mut().enumerate() {
-                        *v = open_loop_input(c, step0 + s, ch);
+    pool.install(|| {
+        let gen = OpenLoopInputs::new(CONTROL_STEPS);
+        run_closed_loop(
+            batch.as_mut(),
+            steps,
+            CONTROL_STEPS,
+            |step0, n, buf| {
+                buf.par_chunks_mut((n + 1) * m)
+                    .enumerate()
+                    .for_each(|(c, rows)| gen.fill_case(c, step0, n, rows));
+            },
+            |_, y, buf| {
+                for c in 0..cases {
+                    gyro[3 * c..3 * c + 3]
+                        .copy_from_slice(&y[c * N_OUTPUTS + GYRO0..c * N_OUTPUTS + GYRO0 + 3]);
+                }
+                bank.step(&gyro, &mut torque);
+                let n1 = buf.len() / (cases * m);
+                for c in 0..cases {
+                    for s in 0..n1 {
+                        let at = (c * n1 + s) * m + WHEEL0;
+                        buf[at..at + 3].copy_from_slice(&torque[3 * c..3 * c + 3]);
                     }
                 }
-            }
-        },
-        |_, y, buf| {
-            for c in 0..cases {
-                gyro[3 * c..3 * c + 3].copy_from_slice(&y[c * p + GYRO0..c * p + GYRO0 + 3]);
-            }
-            bank.step(&gyro, &mut torque);
-            let n1 = buf.len() / (cases * m);
-            for c in 0..cases {
-                for s in 0..n1 {
-                    let at = (c * n1 + s) * m + WHEEL0;
-                    buf[at..at + 3].copy_from_slice(&torque[3 * c..3 * c + 3]);
-                }
-            }
-            Ok(())
-        },
-        &mut |_step0: usize, n: usize, out: &[f64]| -> Result<()> {
-            los.clear();
-            for row in out.chunks_exact(p) {
-                los.extend_from_slice(&row[..2]);
-            }
-            jitter.push_chunk(&los, n)
-        },
-        |_| {},
-    )?;
+                Ok(())
+            },
+            // The LOS rows are the first two of each output row.
+            &mut |_step0: usize, n: usize, out: &[f64]| {
+                jitter.push_rows_parallel(out, n, N_OUTPUTS)
+            },
+            |_| {},
+        )
+    })?;
     let wall_s = t1.elapsed().as_secs_f64();
+    let cpu_s = match (cpu0, process_cpu_ns()) {
+        (Some(a), Some(b)) => Some(b.saturating_sub(a) as f64 * 1e-9),
+        _ => None,
+    };
 
     let mut los_jitter_1s_max = 0.0f64;
     for c in 0..cases {
@@ -304,7 +399,7 @@ pub fn run_bench(
         None
     };
     let limit = peak.as_ref().map(|p| p.fma_per_s / FMA_PER_MODE_STEP);
-    Ok(BenchReport {
+    let report = BenchReport {
         backend: info.backend,
         precision: info.precision,
         adapter: info.device,
@@ -318,9 +413,12 @@ pub fn run_bench(
         limit_case_mode_steps_per_s: limit,
         share_of_limit: limit.map(|l| rate / l),
         peak,
+        cpu_s,
+        case_mode_steps_per_cpu_s: cpu_s.map(|c| work / c),
         peak_rss_bytes: peak_rss_bytes(),
         los_jitter_1s_max,
-    })
+    };
+    Ok((report, jitter))
 }
 
 /// The FMA peak of `cores` cores of this CPU at `precision`, or `None` where the clock is unknown.
@@ -404,6 +502,9 @@ pub fn report_text(r: &BenchReport) -> String {
         "{:.3e} case-mode-steps/s ({:.3} s run, {:.3} s setup)\n",
         r.case_mode_steps_per_s, r.wall_s, r.setup_s
     );
+    if let (Some(c), Some(rc)) = (r.cpu_s, r.case_mode_steps_per_cpu_s) {
+        s += &format!("{rc:.3e} case-mode-steps per CPU-second ({c:.3} CPU-s over all threads)\n");
+    }
     match (&r.peak, r.limit_case_mode_steps_per_s, r.share_of_limit) {
         (Some(p), Some(l), Some(share)) => {
             s += &format!(
@@ -488,6 +589,103 @@ mod tests {
         assert!(r.los_jitter_1s_max < 1e-3, "{}", r.los_jitter_1s_max);
         let work = r.case_mode_steps_per_s * r.wall_s;
         assert!((work / (2.0 * 30.0 * 20_000.0) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_input_tables_match_the_direct_sine() {
+        // Both evaluate sin at a phase rounded to f64: the direct phase and the chunk's
+        // first phase each carry up to ~2 ulp(theta) (theta <= 2 pi 45.5 Hz x 200 s + 6.4
+        // = 5.7e4 rad here: ulp 7.3e-12), the table's own advance and the products a few
+        // eps. 8 eps (1 + theta) bounds the difference with room; a wrong table entry,
+        // step offset or case phase would be off by up to the amplitude.
+        let gen = OpenLoopInputs::new(CONTROL_STEPS);
+        let mut rows = vec![f64::NAN; (CONTROL_STEPS + 1) * N_INPUTS];
+        for c in [0, 1, 63] {
+            for (step0, n) in [
+                (0, CONTROL_STEPS),
+                (100, CONTROL_STEPS),
+                (9_900, 37),
+                (199_800, CONTROL_STEPS),
+            ] {
+                rows.fill(f64::NAN);
+                gen.fill_case(c, step0, n, &mut rows[..(n + 1) * N_INPUTS]);
+                for s in 0..=n {
+                    for ch in 0..N_INPUTS {
+                        let got = rows[s * N_INPUTS + ch];
+                        if ch >= WHEEL0 {
+                            assert!(got.is_nan(), "wheel channel {ch} written");
+                            continue;
+                        }
+                        let want = open_loop_input(c, step0 + s, ch);
+                        let theta = input_phase(c, step0 + s, ch).abs();
+                        let tol = INPUT_AMP[ch] * 8.0 * f64::EPSILON * (1.0 + theta);
+                        assert!(
+                            (got - want).abs() <= tol,
+                            "case {c} step {} channel {ch}: {got} vs {want}",
+                            step0 + s
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_bench_gives_the_same_bits_on_any_thread_count() {
+        // The whole bench loop (inputs, ACS, integration, jitter) at 1, 2 and 3 threads.
+        // 5 cases x 300 modes: 2 slices of 256 modes per case, so 3 threads take the
+        // (case, slice) path and 1 the per-case one. Every jitter figure of every case
+        // must agree bit for bit, in both precisions.
+        use crate::backend::simd::SimdBackend;
+        for precision in [Precision::F64, Precision::F32] {
+            let figures = |threads: usize| {
+                let backend = SimdBackend::new(precision, Some(threads));
+                let (r, jitter) = run_bench_jitter(&backend, 5, 300, 1_000).unwrap();
+                assert_eq!(r.threads, threads);
+                let mut bits = Vec::new();
+                for c in 0..5 {
+                    for ch in 0..2 {
+                        for w in jitter.results(c, ch).unwrap() {
+                            assert!(w.peak_to_peak > 0.0 && w.rms > 0.0, "{w:?}");
+                            bits.extend([w.peak_to_peak.to_bits(), w.rms.to_bits()]);
+                        }
+                    }
+                }
+                (bits, r.los_jitter_1s_max.to_bits())
+            };
+            let one = figures(1);
+            assert_eq!(one, figures(2), "{precision}: 1 vs 2 threads");
+            assert_eq!(one, figures(3), "{precision}: 1 vs 3 threads");
+        }
+    }
+
+    #[test]
+    fn the_fast_backend_matches_the_reference_in_the_loop() {
+        // Closed loop on the reference (f64, mode-order sums) and cpu-simd f64 (lane-group
+        // sums, FMAs): the outputs differ by summation rounding only, ~1e-15 relative, and
+        // the stable loop does not amplify it; 1e-9 on the 0.1 s and 1 s jitter is wide
+        // and still catches any wrong input, coefficient or ACS wiring.
+        use crate::backend::simd::SimdBackend;
+        let (_, want) = run_bench_jitter(&CpuBackend::with_threads(1), 3, 40, 2_000).unwrap();
+        let (_, got) =
+            run_bench_jitter(&SimdBackend::new(Precision::F64, Some(2)), 3, 40, 2_000).unwrap();
+        for c in 0..3 {
+            for ch in 0..2 {
+                for (g, w) in got
+                    .results(c, ch)
+                    .unwrap()
+                    .iter()
+                    .zip(want.results(c, ch).unwrap())
+                {
+                    for (a, b) in [(g.peak_to_peak, w.peak_to_peak), (g.rms, w.rms)] {
+                        assert!(
+                            (a - b).abs() <= 1e-9 * b.abs(),
+                            "case {c} row {ch}: {a} vs {b}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

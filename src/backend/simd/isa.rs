@@ -9,7 +9,7 @@
 //! registers (16 lanes) per group: measured 15-20% faster on Zen 4 (more
 //! independent work per step), while two registers gained nothing for f32.
 
-use super::kernel::{tile, Dims};
+use super::kernel::{tile, tile_fixed, Dims, FIXED_M, FIXED_ND};
 use super::lanes::Arr;
 
 /// The instruction set a batch's kernel was compiled for.
@@ -66,6 +66,26 @@ impl std::fmt::Display for Isa {
 pub type TileFn<T, const L: usize> =
     unsafe fn(&Dims, &[[T; L]], &[[T; L]], &mut [[T; L]], &[T], usize, &mut [[T; L]]);
 
+/// The two compiled copies of one instruction set and element type: [`tile`] for any
+/// shape, and [`tile_fixed`] for the EOS shape (8 inputs, 5 displacement rows).
+#[derive(Clone, Copy)]
+pub struct Kernels<T, const L: usize> {
+    /// Any channel and row counts.
+    pub generic: TileFn<T, L>,
+    /// `m = 8`, 5 displacement rows, no velocity or acceleration rows.
+    pub fixed: TileFn<T, L>,
+}
+
+impl<T, const L: usize> Kernels<T, L> {
+    /// These kernels, or the generic one twice if `specialise` is false.
+    pub fn specialised(self, specialise: bool) -> Self {
+        Self {
+            fixed: if specialise { self.fixed } else { self.generic },
+            ..self
+        }
+    }
+}
+
 /// Lanes per group of the AVX-512 f64 kernel.
 pub const AVX512_F64: usize = 16;
 /// Lanes per group of the AVX-512 f32 kernel.
@@ -84,7 +104,7 @@ pub const PORTABLE_F32: usize = 4;
 const PORTABLE_FUSED: bool = cfg!(any(target_arch = "aarch64", target_feature = "fma"));
 
 macro_rules! wrapper {
-    ($(#[$attr:meta])* $name:ident, $t:ty, $l:expr, $v:ty) => {
+    ($(#[$attr:meta])* $name:ident, $fixed:ident, $t:ty, $l:expr, $v:ty, $h:expr, $vh:ty) => {
         $(#[$attr])*
         #[doc = concat!("[`tile`] for `", stringify!($t), "` compiled as `", stringify!($name), "`.")]
         pub fn $name(
@@ -98,6 +118,20 @@ macro_rules! wrapper {
         ) {
             tile::<$t, $l, $v>(d, coef, shapes, state, u, steps, yacc)
         }
+
+        $(#[$attr])*
+        #[doc = concat!("[`tile_fixed`] (", stringify!($t), ", 8 inputs, 5 displacement rows) compiled as `", stringify!($fixed), "`.")]
+        pub fn $fixed(
+            d: &Dims,
+            coef: &[[$t; $l]],
+            shapes: &[[$t; $l]],
+            state: &mut [[$t; $l]],
+            u: &[$t],
+            steps: usize,
+            yacc: &mut [[$t; $l]],
+        ) {
+            tile_fixed::<$t, $l, $h, $vh, FIXED_M, FIXED_ND>(d, coef, shapes, state, u, steps, yacc)
+        }
     };
 }
 
@@ -105,15 +139,21 @@ wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,fma")]
     tile_avx512_f64,
+    tile_avx512_f64_fixed,
     f64,
     AVX512_F64,
-    super::lanes::X2<std::arch::x86_64::__m512d>
+    super::lanes::X2<std::arch::x86_64::__m512d>,
+    8,
+    std::arch::x86_64::__m512d
 );
 wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,fma")]
     tile_avx512_f32,
+    tile_avx512_f32_fixed,
     f32,
+    AVX512_F32,
+    std::arch::x86_64::__m512,
     AVX512_F32,
     std::arch::x86_64::__m512
 );
@@ -121,7 +161,10 @@ wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     tile_avx2_f64,
+    tile_avx2_f64_fixed,
     f64,
+    AVX2_F64,
+    std::arch::x86_64::__m256d,
     AVX2_F64,
     std::arch::x86_64::__m256d
 );
@@ -129,9 +172,28 @@ wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     tile_avx2_f32,
+    tile_avx2_f32_fixed,
     f32,
+    AVX2_F32,
+    std::arch::x86_64::__m256,
     AVX2_F32,
     std::arch::x86_64::__m256
 );
-wrapper!(tile_portable_f64, f64, PORTABLE_F64, Arr<f64, PORTABLE_F64, PORTABLE_FUSED>);
-wrapper!(tile_portable_f32, f32, PORTABLE_F32, Arr<f32, PORTABLE_F32, PORTABLE_FUSED>);
+wrapper!(
+    tile_portable_f64,
+    tile_portable_f64_fixed,
+    f64,
+    PORTABLE_F64,
+    Arr<f64, PORTABLE_F64, PORTABLE_FUSED>,
+    PORTABLE_F64,
+    Arr<f64, PORTABLE_F64, PORTABLE_FUSED>
+);
+wrapper!(
+    tile_portable_f32,
+    tile_portable_f32_fixed,
+    f32,
+    PORTABLE_F32,
+    Arr<f32, PORTABLE_F32, PORTABLE_FUSED>,
+    PORTABLE_F32,
+    Arr<f32, PORTABLE_F32, PORTABLE_FUSED>
+);

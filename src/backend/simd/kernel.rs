@@ -124,3 +124,96 @@ pub fn tile<T: Real, const L: usize, V: Lanes<T, L>>(
         v.store(&mut st[1]);
     }
 }
+
+/// Input channels of the shape-specialised kernel [`tile_fixed`] is compiled for: the
+/// EOS A-1 configuration (3 disturbance, 2 gimbal, 3 wheel torques).
+pub const FIXED_M: usize = 8;
+/// Displacement output rows of the specialised kernel (LOS roll, LOS yaw, 3 gyro axes).
+pub const FIXED_ND: usize = 5;
+
+/// Lanes `h * H .. (h + 1) * H` of `a`.
+#[inline(always)]
+fn part<T, const L: usize, const H: usize>(a: &[T; L], h: usize) -> &[T; H] {
+    a[h * H..(h + 1) * H].try_into().unwrap()
+}
+
+/// Lanes `h * H .. (h + 1) * H` of `a`, mutably.
+#[inline(always)]
+fn part_mut<T, const L: usize, const H: usize>(a: &mut [T; L], h: usize) -> &mut [T; H] {
+    (&mut a[h * H..(h + 1) * H]).try_into().unwrap()
+}
+
+/// [`tile`] for exactly `M` inputs and `P` displacement rows (no velocity or acceleration
+/// rows), with the same arithmetic in the same order, so the same bits.
+///
+/// Why: with the channel and row counts known at compile time the loops over them
+/// unroll and a lane group's coefficients, input and output shape rows stay in
+/// registers for the whole tile, instead of being reloaded every step (the generic
+/// kernel's loads competed with its FMAs). To fit the 32 vector registers, a lane
+/// group of `L` lanes is stepped as `L / H` independent parts of `H` lanes (one
+/// register each): lanes never mix, so each lane's numbers are those of [`tile`].
+///
+/// The caller must pass `d.m == M`, `d.nd == P`, `d.nv == d.na == 0`, and `H` dividing `L`.
+#[inline(always)]
+pub fn tile_fixed<
+    T: Real,
+    const L: usize,
+    const H: usize,
+    V: Lanes<T, H>,
+    const M: usize,
+    const P: usize,
+>(
+    d: &Dims,
+    coef: &[[T; L]],
+    shapes: &[[T; L]],
+    state: &mut [[T; L]],
+    u: &[T],
+    steps: usize,
+    yacc: &mut [[T; L]],
+) {
+    const { assert!(H > 0 && L.is_multiple_of(H)) };
+    debug_assert!(d.m == M && d.nd == P && d.nv == 0 && d.na == 0);
+    let rows = M + P;
+    let yacc = &mut yacc[..steps * P];
+    yacc.fill([T::ZERO; L]);
+    let u = &u[..(steps + 1) * M];
+    let force = |phi_in: &[V; M], k: usize| -> V {
+        let uk: &[T; M] = u[k * M..(k + 1) * M].try_into().unwrap();
+        let mut f = V::zero();
+        for j in 0..M {
+            f = V::fma(phi_in[j], V::splat(uk[j]), f);
+        }
+        f
+    };
+    for g in 0..d.groups {
+        let c = &coef[g * N_COEF..(g + 1) * N_COEF];
+        let sh = &shapes[g * rows..(g + 1) * rows];
+        let st = &mut state[2 * g..2 * g + 2];
+        for h in 0..L / H {
+            let ld = |a: &[T; L]| V::load(part::<T, L, H>(a, h));
+            // The two acceleration coefficients are not needed: no acceleration rows.
+            let [e11, e12, e21, e22, g0q, g0v, g1q, g1v]: [V; 8] =
+                std::array::from_fn(|i| ld(&c[i]));
+            let phi_in: [V; M] = std::array::from_fn(|j| ld(&sh[j]));
+            let phi_d: [V; P] = std::array::from_fn(|r| ld(&sh[M + r]));
+            let (mut q, mut v) = (ld(&st[0]), ld(&st[1]));
+            let mut f0 = force(&phi_in, 0);
+            for k in 0..steps {
+                let f1 = force(&phi_in, k + 1);
+                // Exact update in increment form: x += E x + G0 f0 + G1 f1 (as in `tile`).
+                let dq = V::fma(e11, q, V::fma(e12, v, V::fma(g0q, f0, V::mul(g1q, f1))));
+                let dv = V::fma(e21, q, V::fma(e22, v, V::fma(g0v, f0, V::mul(g1v, f1))));
+                q = V::add(q, dq);
+                v = V::add(v, dv);
+                let y: &mut [[T; L]; P] = (&mut yacc[k * P..(k + 1) * P]).try_into().unwrap();
+                for r in 0..P {
+                    let yr = part_mut::<T, L, H>(&mut y[r], h);
+                    V::fma(phi_d[r], q, V::load(yr)).store(yr);
+                }
+                f0 = f1;
+            }
+            q.store(part_mut::<T, L, H>(&mut st[0], h));
+            v.store(part_mut::<T, L, H>(&mut st[1], h));
+        }
+    }
+}

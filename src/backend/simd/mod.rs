@@ -30,8 +30,8 @@ pub use self::isa::Isa;
 
 use rayon::prelude::*;
 
-use self::isa::TileFn;
-use self::kernel::{Dims, N_COEF};
+use self::isa::{Kernels, TileFn};
+use self::kernel::{Dims, FIXED_M, FIXED_ND, N_COEF};
 use self::real::Real;
 use crate::backend::cpu::{cpu_model, thread_pool};
 use crate::backend::{
@@ -55,6 +55,9 @@ pub struct SimdBackend {
     precision: Precision,
     threads: Option<usize>,
     isa: Isa,
+    /// Whether batches of the EOS shape run the shape-specialised kernel (always, outside
+    /// tests; the tests compare it with the generic one).
+    specialise: bool,
 }
 
 impl SimdBackend {
@@ -65,6 +68,7 @@ impl SimdBackend {
             precision,
             threads: threads.map(|t| t.max(1)),
             isa: Isa::detect(),
+            specialise: true,
         }
     }
 
@@ -81,6 +85,15 @@ impl SimdBackend {
             isa,
             ..Self::new(precision, threads)
         })
+    }
+
+    /// The same backend, always on the generic kernel (to compare the specialised one with).
+    #[cfg(test)]
+    fn generic_only(self) -> Self {
+        Self {
+            specialise: false,
+            ..self
+        }
     }
 
     /// The instruction set the kernels run with.
@@ -102,39 +115,66 @@ impl Backend for SimdBackend {
     fn create_batch(&self, spec: &BatchSpec) -> Result<Box<dyn Batch>> {
         spec.validate()?;
         let pool = thread_pool(self.threads)?;
-        let batch: Box<dyn Batch> =
-            match (self.precision, self.isa) {
-                #[cfg(target_arch = "x86_64")]
-                (Precision::F64, Isa::Avx512) => Box::new(
-                    LaneBatch::<f64, { isa::AVX512_F64 }>::new(spec, isa::tile_avx512_f64, pool),
-                ),
-                #[cfg(target_arch = "x86_64")]
-                (Precision::F32, Isa::Avx512) => Box::new(
-                    LaneBatch::<f32, { isa::AVX512_F32 }>::new(spec, isa::tile_avx512_f32, pool),
-                ),
-                #[cfg(target_arch = "x86_64")]
-                (Precision::F64, Isa::Avx2) => Box::new(LaneBatch::<f64, { isa::AVX2_F64 }>::new(
-                    spec,
-                    isa::tile_avx2_f64,
-                    pool,
-                )),
-                #[cfg(target_arch = "x86_64")]
-                (Precision::F32, Isa::Avx2) => Box::new(LaneBatch::<f32, { isa::AVX2_F32 }>::new(
-                    spec,
-                    isa::tile_avx2_f32,
-                    pool,
-                )),
-                (Precision::F64, _) => Box::new(LaneBatch::<f64, { isa::PORTABLE_F64 }>::new(
-                    spec,
-                    isa::tile_portable_f64,
-                    pool,
-                )),
-                (Precision::F32, _) => Box::new(LaneBatch::<f32, { isa::PORTABLE_F32 }>::new(
-                    spec,
-                    isa::tile_portable_f32,
-                    pool,
-                )),
-            };
+        let batch: Box<dyn Batch> = match (self.precision, self.isa) {
+            #[cfg(target_arch = "x86_64")]
+            (Precision::F64, Isa::Avx512) => Box::new(LaneBatch::<f64, { isa::AVX512_F64 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_avx512_f64,
+                    fixed: isa::tile_avx512_f64_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+            #[cfg(target_arch = "x86_64")]
+            (Precision::F32, Isa::Avx512) => Box::new(LaneBatch::<f32, { isa::AVX512_F32 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_avx512_f32,
+                    fixed: isa::tile_avx512_f32_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+            #[cfg(target_arch = "x86_64")]
+            (Precision::F64, Isa::Avx2) => Box::new(LaneBatch::<f64, { isa::AVX2_F64 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_avx2_f64,
+                    fixed: isa::tile_avx2_f64_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+            #[cfg(target_arch = "x86_64")]
+            (Precision::F32, Isa::Avx2) => Box::new(LaneBatch::<f32, { isa::AVX2_F32 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_avx2_f32,
+                    fixed: isa::tile_avx2_f32_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+            (Precision::F64, _) => Box::new(LaneBatch::<f64, { isa::PORTABLE_F64 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_portable_f64,
+                    fixed: isa::tile_portable_f64_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+            (Precision::F32, _) => Box::new(LaneBatch::<f32, { isa::PORTABLE_F32 }>::new(
+                spec,
+                isa::Kernels {
+                    generic: isa::tile_portable_f32,
+                    fixed: isa::tile_portable_f32_fixed,
+                }
+                .specialised(self.specialise),
+                pool,
+            )),
+        };
         Ok(batch)
     }
 }
@@ -159,7 +199,7 @@ struct LaneBatch<T: Real, const L: usize> {
 
 impl<T: Real, const L: usize> LaneBatch<T, L> {
     /// Lays out a validated spec. `kernel` must be runnable on this CPU.
-    fn new(spec: &BatchSpec, kernel: TileFn<T, L>, pool: Option<rayon::ThreadPool>) -> Self {
+    fn new(spec: &BatchSpec, kernels: Kernels<T, L>, pool: Option<rayon::ThreadPool>) -> Self {
         let (b, n, m, p) = (spec.n_cases, spec.n_modes, spec.n_inputs, spec.n_outputs());
         // Output rows grouped by quantity so the kernel's row loops are branch-free.
         let out_row: Vec<usize> = [
@@ -179,6 +219,12 @@ impl<T: Real, const L: usize> LaneBatch<T, L> {
             na: count(Quantity::Acceleration),
         };
         let groups = dims.groups;
+        // The shape-specialised copy where it applies: the same bits, fewer loads.
+        let kernel = if (dims.m, dims.nd, dims.nv, dims.na) == (FIXED_M, FIXED_ND, 0, 0) {
+            kernels.fixed
+        } else {
+            kernels.generic
+        };
 
         let mut coef = vec![[T::ZERO; L]; b * groups * N_COEF];
         for (i, (s, (&w, &z))) in spec
@@ -445,6 +491,100 @@ impl<T: Real, const L: usize> Job<'_, T, L> {
                 };
                 for (sum, lanes) in sums[k0 * p..(k0 + ks) * p].iter_mut().zip(&yacc) {
                     *sum += lane_sum(lanes);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::Shapes;
+    use crate::discretize::Hold;
+
+    /// An EOS-shaped batch (8 inputs, 5 displacement rows) with mixed modes, and inputs.
+    fn eos_shaped(cases: usize, modes: usize) -> (BatchSpec, Vec<f64>) {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut r = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut omega, mut zeta) = (Vec::new(), Vec::new());
+        for i in 0..cases * modes {
+            // Rigid, slow, fast and heavily damped modes.
+            let (w, z) = match i % 4 {
+                0 => (0.0, 0.0),
+                1 => (2.0 * std::f64::consts::PI * 0.3 * (1.0 + r()), 0.0015),
+                2 => (2.0 * std::f64::consts::PI * 150.0 * r(), 0.02 * r()),
+                _ => (40.0 * r(), 1.0 + r()),
+            };
+            omega.push(w);
+            zeta.push(z);
+        }
+        let mut sym = |n: usize| (0..n).map(|_| 2.0 * r() - 1.0).collect::<Vec<f64>>();
+        let spec = BatchSpec {
+            dt: 1e-3,
+            hold: Hold::FirstOrder,
+            n_cases: cases,
+            n_modes: modes,
+            n_inputs: FIXED_M,
+            omega,
+            zeta,
+            phi_in: Shapes::Shared(sym(FIXED_M * modes)),
+            phi_out: Shapes::PerCase(sym(cases * FIXED_ND * modes)),
+            quantities: vec![Quantity::Displacement; FIXED_ND],
+        };
+        let state0 = sym(cases * modes * 2);
+        (spec, state0)
+    }
+
+    /// Runs chunks of 30 and 70 steps (several time tiles) with random inputs from `state0`.
+    fn run(backend: &SimdBackend, spec: &BatchSpec, state0: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let mut batch = backend.create_batch(spec).unwrap();
+        batch.set_state(state0).unwrap();
+        let (b, m, p) = (spec.n_cases, spec.n_inputs, spec.n_outputs());
+        let mut seed = 7u64;
+        let mut outputs = Vec::new();
+        for steps in [30, 70] {
+            let u: Vec<f64> = (0..b * (steps + 1) * m)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                })
+                .collect();
+            let mut y = vec![0.0; b * steps * p];
+            batch.advance(steps, &u, &mut y).unwrap();
+            outputs.extend(y);
+        }
+        (outputs, batch.state().unwrap())
+    }
+
+    #[test]
+    fn the_specialised_kernel_gives_the_generic_kernels_bits() {
+        // The same FMAs in the same order on the same lanes: equal bits, not just close.
+        // 37 modes: a padded last lane group on every instruction set; 2 slices of 256
+        // modes at 300 modes, so both thread paths (per case, per case and slice) run.
+        for (cases, modes) in [(3, 37), (1, 300)] {
+            let (spec, state0) = eos_shaped(cases, modes);
+            for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
+                if !isa.is_supported() {
+                    continue;
+                }
+                for precision in [Precision::F64, Precision::F32] {
+                    let fast = SimdBackend::with_isa(precision, Some(2), isa).unwrap();
+                    let (y, st) = run(&fast, &spec, &state0);
+                    let (y_ref, st_ref) = run(&fast.clone().generic_only(), &spec, &state0);
+                    assert!(y.iter().any(|v| *v != 0.0) && y.iter().all(|v| v.is_finite()));
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&y), bits(&y_ref), "{isa} {precision} {cases}x{modes}");
+                    assert_eq!(
+                        bits(&st),
+                        bits(&st_ref),
+                        "{isa} {precision} {cases}x{modes}"
+                    );
                 }
             }
         }
