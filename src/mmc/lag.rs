@@ -18,6 +18,10 @@ pub struct LagFilter {
     w0: f64,
     /// Weight of the command at the end of the step.
     w1: f64,
+    /// The rate `a`, 1/s (unused for a pass-through).
+    rate: f64,
+    /// The step `h`, s.
+    h: f64,
     passthrough: bool,
 }
 
@@ -29,6 +33,8 @@ impl LagFilter {
                 decay: 0.0,
                 w0: 0.0,
                 w1: 1.0,
+                rate: 0.0,
+                h,
                 passthrough: true,
             };
         };
@@ -48,8 +54,39 @@ impl LagFilter {
             decay,
             w0: d,
             w1: c - d,
+            rate: a,
+            h,
             passthrough: false,
         }
+    }
+
+    /// Whether this is the no-lag pass-through.
+    pub fn is_passthrough(&self) -> bool {
+        self.passthrough
+    }
+
+    /// The exact integral over each step of the filtered torque, `int Ta dt`, for a
+    /// command linear between its samples and `applied = self.apply(command)`: from
+    /// `Ta' = a (Tr - Ta)`, `int Ta = int Tr - (Ta_{k+1} - Ta_k) / a` with
+    /// `int Tr = h (Tr_k + Tr_{k+1}) / 2`. (The difference loses about `log10(1/(a h))`
+    /// digits, 2.3 at the baseline a = 5 and h = 1 ms: relative error ~1e-14.) For the
+    /// pass-through, the trapezoid of the command itself. `n + 1` samples give `n` values.
+    pub fn step_integrals(&self, command: &[f64], applied: &[f64]) -> Vec<f64> {
+        assert_eq!(
+            command.len(),
+            applied.len(),
+            "one applied sample per command sample"
+        );
+        (1..command.len())
+            .map(|k| {
+                let trapezoid = 0.5 * self.h * (command[k - 1] + command[k]);
+                if self.passthrough {
+                    trapezoid
+                } else {
+                    trapezoid - (applied[k] - applied[k - 1]) / self.rate
+                }
+            })
+            .collect()
     }
 
     /// Filters a command sampled every `h` seconds, starting from rest (`Ta(0) = 0`
@@ -119,6 +156,52 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn step_integrals_match_quadrature_of_the_exact_response() {
+        // Command ramp then step then sine, sampled at h; the exact lag response between
+        // samples is y(t) = e^{-a t} y0 + int a e^{-a (t - s)} r(s) ds; integrate it by
+        // composite Simpson on 200 sub-steps of each step (error ~1e-13 of h r here).
+        let (a, h) = (5.0, 1e-3);
+        let lag = LagFilter::new(Some(a), h);
+        let r: Vec<f64> = (0..=200)
+            .map(|k| {
+                let t = k as f64 * h;
+                t * 30.0 + (2.0 * std::f64::consts::PI * 36.0 * t).sin()
+            })
+            .collect();
+        let y = lag.apply(&r);
+        let got = lag.step_integrals(&r, &y);
+        for k in 0..200 {
+            let n = 200;
+            let (r0, r1, y0) = (r[k], r[k + 1], y[k]);
+            let yt = |t: f64| {
+                // closed form of the lag of a ramp r0 + (r1 - r0) t / h from y0
+                let slope = (r1 - r0) / h;
+                let e = (-a * t).exp();
+                y0 * e + r0 * (1.0 - e) + slope * (t - (1.0 - e) / a)
+            };
+            let mut sum = 0.0;
+            for i in 0..=n {
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                sum += w * yt(h * i as f64 / n as f64);
+            }
+            let want = sum * h / (3.0 * n as f64);
+            assert!(
+                (got[k] - want).abs() <= 1e-12 * h * (1.0 + want.abs() / h),
+                "step {k}: {} vs {want}",
+                got[k]
+            );
+        }
+        let none = LagFilter::new(None, h);
+        assert_eq!(none.step_integrals(&[1.0, 3.0], &[1.0, 3.0]), vec![2.0 * h]);
     }
 
     #[test]

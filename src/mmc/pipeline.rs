@@ -29,6 +29,7 @@ use crate::scenario::{Bindings, Compensation, FrequencyError};
 use crate::sim::run_closed_loop;
 use crate::ARCSEC_PER_RAD;
 
+use super::command::impulse_consistent;
 use super::lag::LagFilter;
 
 /// What every case of a study shares: the truth model, the record, the disturbances, the ACS.
@@ -329,10 +330,14 @@ impl Study {
                 v
             };
             let all_in: Vec<usize> = (0..n_in).collect();
+            // Outputs: base acceleration (the command), gyro angles (the ACS), base
+            // velocity (the step impulses the command must deliver; see impulse_consistent).
             let mut out_rows = self.rows.base.clone();
             out_rows.extend(self.rows.gyro);
+            out_rows.extend(self.rows.base.iter().copied());
             let mut quantities = vec![Quantity::Acceleration; axes];
             quantities.extend([Quantity::Displacement; 3]);
+            quantities.extend(vec![Quantity::Velocity; axes]);
             let spec = BatchSpec {
                 dt: self.dt,
                 hold: Hold::FirstOrder,
@@ -349,6 +354,8 @@ impl Study {
             let p = spec.n_outputs();
             let steps = self.steps;
             let mut a_pred = vec![0.0; b * (steps + 1) * axes];
+            // Predicted base velocity; zero at t = 0 (the predictor starts at rest).
+            let mut v_pred = vec![0.0; b * (steps + 1) * axes];
             // a at t = 0: the states are zero, so q'' = f(0) and a = phi_base . phi_in^T u(0).
             for k in 0..members.len() {
                 for a in 0..axes {
@@ -392,8 +399,9 @@ impl Study {
                     for c in 0..b {
                         for s in 0..k {
                             for a in 0..axes {
-                                a_pred[(c * (steps + 1) + step0 + s + 1) * axes + a] =
-                                    o[(c * k + s) * p + a];
+                                let at = (c * (steps + 1) + step0 + s + 1) * axes + a;
+                                a_pred[at] = o[(c * k + s) * p + a];
+                                v_pred[at] = o[(c * k + s) * p + axes + 3 + a];
                             }
                         }
                     }
@@ -409,10 +417,28 @@ impl Study {
                 let mut ap = vec![0.0; (steps + 1) * axes];
                 for a in 0..axes {
                     let j = self.mirror_inertia[a] * case.assumed_inertia_factor;
-                    let series: Vec<f64> = (0..=steps)
-                        .map(|s| -j * a_pred[(k * (steps + 1) + s) * axes + a])
+                    let at = |s: usize| (k * (steps + 1) + s) * axes + a;
+                    let acc: Vec<f64> = (0..=steps).map(|s| a_pred[at(s)]).collect();
+                    let vel: Vec<f64> = (0..=steps).map(|s| v_pred[at(s)]).collect();
+                    let series: Vec<f64> = impulse_consistent(&acc, &vel, self.dt)
+                        .into_iter()
+                        .map(|x| -j * x)
                         .collect();
-                    let lagged = lag.apply(&series);
+                    // The lag's output is not linear between samples either: correct its
+                    // samples the same way, from the exact integral of each step.
+                    let lagged = {
+                        let ta = lag.apply(&series);
+                        if lag.is_passthrough() {
+                            ta
+                        } else {
+                            let mut integral = Vec::with_capacity(ta.len());
+                            integral.push(0.0);
+                            for d in lag.step_integrals(&series, &ta) {
+                                integral.push(integral.last().unwrap() + d);
+                            }
+                            impulse_consistent(&ta, &integral, self.dt)
+                        }
+                    };
                     for s in 0..=steps {
                         ap[s * axes + a] = a_pred[(k * (steps + 1) + s) * axes + a];
                         cmd[s * axes + a] = series[s];

@@ -1,0 +1,138 @@
+//! Samples of the feed-forward torque that deliver its exact impulse over every step.
+//!
+//! The MMC torque is a continuous signal: `tau(t) = -J a_pred(t)`, then through the motor
+//! lag. The truth run applies it as samples joined by straight lines (first-order hold)
+//! and the free gimbal (`J r'' = tau`) integrates it twice, so any *bias* in the impulse
+//! that the joined samples deliver turns into a gimbal velocity error and a drift of the
+//! line of sight that a 1000 s window sees. Joining the samples is the trapezoid rule,
+//! whose defect over a step is `-h^3 tau''/12`. Summed, the defects telescope to
+//! `-h^2 (tau'(t) - tau'(0)) / 12`: bounded, except for the constant `tau'(0)` part,
+//! which is a velocity bias. It is large wherever the torque switches on at `t = 0`: the
+//! lagged torque starts with `Ta'(0) = a Tr(0)`. Measured on AMSU (its scan starts
+//! mid-move at `t = 0`, CERES roll LOS, compensated, 1000 s window, the 60 s window
+//! being 0.184 arcsec): 0.242 at 1 ms, 0.198 at 0.5 ms, 0.187 at 0.25 ms (the `h^2`
+//! drift), and 0.182 at 1 ms both with the first move delayed by 0.1 s and with the
+//! correction below.
+//!
+//! [`impulse_consistent`] corrects each sample by the smoothed trapezoid defect of the
+//! signal's exact running integral `V` (for the command: the predictor's base velocity,
+//! an output of the same exact modal step; for the lagged torque:
+//! [`super::lag::LagFilter::step_integrals`]): with
+//! `e_k = 2 (V_{k+1} - V_k) / h - s_k - s_{k+1}`, `u_k = s_k + (e_{k-1} + e_k) / 4`.
+//! Then `h (u_k + u_{k+1}) / 2` equals `V_{k+1} - V_k` up to
+//! `h (e_{k-1} - 2 e_k + e_{k+1}) / 8`, a second difference: where `e` is smooth that
+//! is `(omega h)^2 / 4` of the trapezoid defect, and an isolated defect (a jump between
+//! samples) is spread over three steps with zero net impulse error, so nothing
+//! accumulates. Solving `u_k + u_{k+1} = 2 dV/h` exactly is no option: that recurrence
+//! passes every error on with alternating sign and never forgets it.
+
+/// Samples `u` whose straight-line interpolation delivers the increment
+/// `vel[k + 1] - vel[k]` of every step of length `h`, to second-difference accuracy
+/// (module docs). `acc` are the signal's samples at the `n + 1` sample times and `vel`
+/// its exact running integral there (for an acceleration: the velocity); `acc` is
+/// returned as is when there is no step.
+pub fn impulse_consistent(acc: &[f64], vel: &[f64], h: f64) -> Vec<f64> {
+    assert_eq!(acc.len(), vel.len(), "one velocity per acceleration sample");
+    let n = acc.len().saturating_sub(1);
+    if n == 0 {
+        return acc.to_vec();
+    }
+    // Trapezoid defect of each step, as an acceleration.
+    let e: Vec<f64> = (0..n)
+        .map(|k| 2.0 * (vel[k + 1] - vel[k]) / h - acc[k] - acc[k + 1])
+        .collect();
+    (0..=n)
+        .map(|k| {
+            // Beyond the ends the defect is continued as its end value.
+            let before = e[k.saturating_sub(1).min(n - 1)];
+            let after = e[k.min(n - 1)];
+            acc[k] + 0.25 * (before + after)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Velocity change that the straight-line interpolation of `u` delivers over step `k`.
+    fn delivered(u: &[f64], k: usize, h: f64) -> f64 {
+        0.5 * h * (u[k] + u[k + 1])
+    }
+
+    #[test]
+    fn smooth_acceleration_gets_its_impulses_to_high_order() {
+        // a = sin(w t), v = (1 - cos(w t)) / w exactly; 30 samples per period (36 Hz at 1 ms).
+        let (w, h, n) = (2.0 * std::f64::consts::PI * 36.0, 1e-3, 20_000);
+        let acc: Vec<f64> = (0..=n).map(|k| (w * k as f64 * h).sin()).collect();
+        let vel: Vec<f64> = (0..=n)
+            .map(|k| (1.0 - (w * k as f64 * h).cos()) / w)
+            .collect();
+        let u = impulse_consistent(&acc, &vel, h);
+        // The trapezoid rule's defect per step is h^3 w^2 / 12 of the amplitude (5.6e-7 here);
+        // the corrected samples leave a second difference of it, (w h)^2 / 8 x smaller
+        // still: bound 1e-8 per step, and the velocity error after 20,000 steps stays at
+        // that level (no accumulation) while the trapezoid rule's does not vanish.
+        // Interior steps (the two end steps continue the defect as a constant: a first
+        // difference, h e' / 4, there).
+        let mut worst = 0.0f64;
+        let (mut err_u, mut err_a, mut worst_a) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 0..n {
+            let dv = vel[k + 1] - vel[k];
+            if k > 0 && k + 1 < n {
+                worst = worst.max((delivered(&u, k, h) - dv).abs());
+            }
+            worst_a = worst_a.max((delivered(&acc, k, h) - dv).abs());
+            err_u += delivered(&u, k, h) - dv;
+            err_a += delivered(&acc, k, h) - dv;
+        }
+        // Plain samples: the trapezoid defect h^3 w^2 / 12 (4.3e-6 here) per step.
+        let trap = h * h * h * w * w / 12.0;
+        assert!(
+            worst_a <= 1.01 * trap && worst_a > 0.9 * trap,
+            "{worst_a:e} vs {trap:e}"
+        );
+        // Corrected: a second difference of the defect, (w h)^2 / 4 of it (5.5e-8); bound 6e-8.
+        assert!(worst < 6e-8, "per-step impulse error {worst:e}");
+        // Accumulated over 20,000 steps (1.2 s of velocity error budget): both stay bounded
+        // for a pure sine, the corrected one at the level of its end steps.
+        assert!(
+            err_u.abs() < 2e-7,
+            "accumulated {err_u:e} (plain {err_a:e})"
+        );
+    }
+
+    #[test]
+    fn a_jump_between_samples_is_delivered_without_a_net_error() {
+        // The acceleration steps from 0 to 1 at t = 10.25 h (inside step 10): the samples see
+        // the jump at sample 11 only, the velocity carries it exactly.
+        let (h, n) = (1e-3, 40);
+        let t_jump = 10.25 * h;
+        let acc: Vec<f64> = (0..=n)
+            .map(|k| if k as f64 * h > t_jump { 1.0 } else { 0.0 })
+            .collect();
+        let vel: Vec<f64> = (0..=n).map(|k| (k as f64 * h - t_jump).max(0.0)).collect();
+        let u = impulse_consistent(&acc, &vel, h);
+        let net = |x: &[f64]| (0..n).map(|k| delivered(x, k, h)).sum::<f64>() - vel[n];
+        // Plain samples: the trapezoid over the jump step delivers 0.5 h instead of 0.75 h.
+        assert!((net(&acc) + 0.25 * h).abs() < 1e-15, "{:e}", net(&acc));
+        // Corrected: the velocity after the jump is exact to rounding.
+        assert!(net(&u).abs() < 1e-15, "{:e}", net(&u));
+        // And the correction stays local: the two samples of the jump step.
+        for k in (0..=n).filter(|k| !(10..=11).contains(k)) {
+            // (2 dv / h rounds at 1e-13 of the unit jump)
+            assert!(
+                (u[k] - acc[k]).abs() < 1e-12,
+                "sample {k}: {} vs {}",
+                u[k],
+                acc[k]
+            );
+        }
+    }
+
+    #[test]
+    fn degenerate_lengths() {
+        assert_eq!(impulse_consistent(&[2.0], &[0.0], 1e-3), vec![2.0]);
+        assert!(impulse_consistent(&[], &[], 1e-3).is_empty());
+    }
+}
