@@ -138,8 +138,8 @@ fn mls_f64_matches_the_cpu_reference() {
     assert!(c.max_rel_diff_history_all <= 1e-9, "{c:?}");
 }
 
-// f32: measured on lavapipe over the 12 s record, MODIS-T 5.7e-6 of the LOS range and 5.4e-6 of
-// a jitter value; MLS 2.5e-5 and 1.1e-5. Tolerances 1e-4 and 1e-3 (the issue's).
+// f32: measured on lavapipe over the 12 s record (2026-12-12), MODIS-T 4.8e-6 of the LOS range
+// and 6.9e-6 of a jitter value; MLS 5.2e-6 and 2.1e-6. Tolerances 1e-4 and 1e-3 (the issue's).
 
 #[test]
 fn modis_t_f32_matches_the_cpu_reference() {
@@ -164,8 +164,8 @@ fn mls_f32_matches_the_cpu_reference() {
 /// The other channels (base, gimbal, torques, a_pred) are held to the same absolute error
 /// scale: 1e-4 of the larger LOS range. Their error is the same f32 state rounding of the
 /// omega = 0 gimbal and rigid modes (it accumulates step by step); measured with the
-/// 1,300 kg wing model: LOS roll 9.9e-5 of its range, gimbal yaw 2.1e-4 of its own range,
-/// which is a tenth of the LOS roll range (so 2.1e-5 of the LOS scale).
+/// 1,300 kg wing model: LOS roll 8.7e-5 of its range, gimbal yaw 3.1e-4 of its own range,
+/// which is a tenth of the LOS roll range (so 3.2e-5 of the LOS scale).
 #[test]
 fn amsu_f32_meets_the_issue_tolerances() {
     let Some(b) = gpu(Precision::F32) else { return };
