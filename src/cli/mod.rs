@@ -8,6 +8,7 @@ mod model_cmd;
 pub mod progress;
 pub mod reproduce;
 pub mod run;
+pub mod scenario_cmd;
 mod simulate;
 pub mod study_cmd;
 pub mod validate;
@@ -38,6 +39,12 @@ pub enum Command {
     },
     /// Simulate a model driven by input time histories from a CSV file; write outputs and jitter.
     Simulate(simulate::SimulateArgs),
+    /// Scenario files: export a case for re-simulation in another tool.
+    Scenario {
+        /// What to do with the scenario.
+        #[command(subcommand)]
+        command: ScenarioCommand,
+    },
     /// Run one MMC study case from a scenario file: histories (CSV), jitter (JSON, text), figures (SVG).
     Run(run::RunArgs),
     /// Attitude control: closed-loop poles and stability margins of a scenario's ACS design.
@@ -105,6 +112,19 @@ pub enum ModelCommand {
     },
 }
 
+/// `mmcsim scenario ...`.
+#[derive(Debug, Subcommand)]
+pub enum ScenarioCommand {
+    /// Write everything needed to re-simulate the case: truth/ and predictor/ models, disturbances.csv, acs.npz + acs.json, case.json, README.txt.
+    Export {
+        /// Scenario file.
+        scenario: PathBuf,
+        /// Output directory (must not exist or be empty; written atomically).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
 /// `mmcsim acs ...`.
 #[derive(Debug, Subcommand)]
 pub enum AcsCommand {
@@ -127,6 +147,9 @@ pub fn run(cli: Cli) -> Result<()> {
             ModelCommand::ImportNastran(a) => model_cmd::import_nastran(&a),
         },
         Command::Simulate(args) => simulate::run(&args),
+        Command::Scenario {
+            command: ScenarioCommand::Export { scenario, out },
+        } => scenario_cmd::export(&scenario, &out),
         Command::Run(args) => run::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Acs {

@@ -267,6 +267,70 @@ impl Study {
         (omega, zeta, phi_in, phi_out)
     }
 
+    /// Frequency (rad/s) and damping of truth mode `i` (0-based) in the predictor of `case`.
+    fn predictor_mode(&self, case: &CaseSpec, i: usize) -> (f64, f64) {
+        let m = &self.truth;
+        let omega = m.omega[i]
+            * case
+                .predictor_frequency_factor
+                .get(&i)
+                .copied()
+                .unwrap_or(1.0);
+        let zeta = case
+            .predictor_mode_damping
+            .get(&i)
+            .copied()
+            .or(case.predictor_damping)
+            .or(case.truth_mode_damping.get(&i).copied())
+            .or(case.truth_damping)
+            .unwrap_or(m.zeta[i]);
+        (omega, zeta)
+    }
+
+    /// The truth model of `case` as [`Study::run`] integrates it: frequency factors,
+    /// damping overrides and the mirror inertia factor (gimbal mode shapes `/ sqrt(k)`) applied.
+    pub fn truth_model(&self, case: &CaseSpec) -> ModalModel {
+        let (omega, zeta, phi_in, phi_out) = self.truth_case(case);
+        let m = &self.truth;
+        let n = m.n_modes();
+        ModalModel {
+            name: m.name.clone(),
+            omega,
+            zeta,
+            inputs: m.inputs.clone(),
+            outputs: m.outputs.clone(),
+            phi_in: nalgebra::DMatrix::from_row_slice(m.inputs.len(), n, &phi_in),
+            phi_out: nalgebra::DMatrix::from_row_slice(m.outputs.len(), n, &phi_out),
+        }
+    }
+
+    /// The predictor of `case` as [`Study::run`] integrates it: the selected truth modes
+    /// without the locked (gimbal) ones, in ascending order, with the case's frequency and
+    /// damping errors, and the truth's mode shapes at every DOF. Returns the model and the
+    /// modes (0-based truth indices); `None` unless the case uses MMC.
+    pub fn predictor_model(&self, case: &CaseSpec) -> Result<Option<(ModalModel, Vec<usize>)>> {
+        if case.compensation != Compensation::Mmc {
+            return Ok(None);
+        }
+        let modes: Vec<usize> = case
+            .predictor_modes
+            .iter()
+            .copied()
+            .filter(|m| !self.locked.contains(m))
+            .collect();
+        if modes.is_empty() {
+            return Err(Error::input(
+                "mmc.predictor_modes",
+                "selects only gimbal modes: the predictor has no modes",
+            ));
+        }
+        let mut model = self.truth.subset(&modes);
+        for (k, &i) in modes.iter().enumerate() {
+            (model.omega[k], model.zeta[k]) = self.predictor_mode(case, i);
+        }
+        Ok(Some((model, modes)))
+    }
+
     /// Runs the predictors of `cases` (those with MMC) and returns the applied gimbal
     /// torque `[case][steps + 1][axis]` plus `a_pred` and `tau_cmd` for the histories.
     fn predict(&self, backend: &dyn Backend, cases: &[CaseSpec]) -> Result<Vec<Option<Predicted>>> {
@@ -299,25 +363,10 @@ impl Study {
             let mut omega = Vec::with_capacity(b * n);
             let mut zeta = Vec::with_capacity(b * n);
             for &c in &members {
-                let case = &cases[c];
                 for &i in &modes {
-                    omega.push(
-                        m.omega[i]
-                            * case
-                                .predictor_frequency_factor
-                                .get(&i)
-                                .copied()
-                                .unwrap_or(1.0),
-                    );
-                    zeta.push(
-                        case.predictor_mode_damping
-                            .get(&i)
-                            .copied()
-                            .or(case.predictor_damping)
-                            .or(case.truth_mode_damping.get(&i).copied())
-                            .or(case.truth_damping)
-                            .unwrap_or(m.zeta[i]),
-                    );
+                    let (w, z) = self.predictor_mode(&cases[c], i);
+                    omega.push(w);
+                    zeta.push(z);
                 }
             }
             let pick = |phi: &nalgebra::DMatrix<f64>, rows: &[usize]| {
