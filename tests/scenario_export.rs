@@ -16,6 +16,8 @@ use mmcsim::backend::cpu::CpuBackend;
 use mmcsim::discretize::{discretize, Hold};
 use mmcsim::io::arrays::{read_npz_array, Array};
 use mmcsim::io::model_files::load_model;
+use mmcsim::mmc::command::impulse_consistent;
+use mmcsim::mmc::lag::LagFilter;
 use mmcsim::mmc::pipeline::from_scenario;
 use mmcsim::scenario::Scenario;
 use mmcsim::study::sha256::Sha256;
@@ -531,6 +533,228 @@ truth_damping = 0.004"#,
         );
         assert!(worst <= 1e-9 * range, "{name}: {worst:e} vs {range:e}");
     }
+}
+
+/// The exported ACS: matrices, sample period and the DOFs it reads and drives (by name).
+struct ExportedAcs {
+    ad: Vec<f64>,
+    bd: Vec<f64>,
+    cd: Vec<f64>,
+    dd: Vec<f64>,
+    ts: f64,
+    reads: Vec<String>,
+    drives: Vec<String>,
+}
+
+fn read_acs(dir: &Path) -> ExportedAcs {
+    let f = dir.join("acs.npz");
+    let aj = json(&dir.join("acs.json"));
+    ExportedAcs {
+        ad: npz(&f, "Ad").data,
+        bd: npz(&f, "Bd").data,
+        cd: npz(&f, "Cd").data,
+        dd: npz(&f, "Dd").data,
+        ts: npz(&f, "ts").data[0],
+        reads: names(&aj["reads"]),
+        drives: names(&aj["drives"]),
+    }
+}
+
+/// What [`closed_loop`] records at every sample time (`steps + 1` values per output).
+struct Recorded {
+    /// `y = phi q` of the displacement rows asked for.
+    disp: Vec<Vec<f64>>,
+    /// `phi q'` of the velocity rows asked for.
+    vel: Vec<Vec<f64>>,
+    /// `phi q''` (`q'' = f - 2 zeta omega q' - omega^2 q`, force at the sample) of the
+    /// acceleration rows asked for.
+    acc: Vec<Vec<f64>>,
+}
+
+/// Steps model `m` from rest with the exact FOH step, the exported ACS closed every
+/// `ts` (gyro read at the sample, wheel torque held), and first-order-hold inputs
+/// `inputs` (`(input DOF, samples)`): the loop a user would write from the export.
+fn closed_loop(
+    m: &Exported,
+    acs: &ExportedAcs,
+    dt: f64,
+    steps: usize,
+    inputs: &[(String, Vec<f64>)],
+    (disp, vel, acc): (&[String], &[String], &[String]),
+) -> Recorded {
+    let out_row = |name: &str| m.outputs.iter().position(|o| o == name).unwrap();
+    let in_row = |name: &str| m.inputs.iter().position(|o| o == name).unwrap();
+    let reads: Vec<usize> = acs.reads.iter().map(|n| out_row(n)).collect();
+    let drives: Vec<usize> = acs.drives.iter().map(|n| in_row(n)).collect();
+    let rows = |names: &[String]| names.iter().map(|n| out_row(n)).collect::<Vec<_>>();
+    let (rd, rv, ra) = (rows(disp), rows(vel), rows(acc));
+    let inputs: Vec<(usize, &Vec<f64>)> = inputs.iter().map(|(n, c)| (in_row(n), c)).collect();
+    let n = m.omega.len();
+    let nx = acs.bd.len() / 3;
+    let cs = (acs.ts / dt).round() as usize;
+    let coef: Vec<_> = (0..n)
+        .map(|i| discretize(m.omega[i], m.zeta[i], dt, Hold::FirstOrder))
+        .collect();
+    let dot = |row: &[f64], w: &[f64]| -> f64 { row.iter().zip(w).map(|(a, b)| a * b).sum() };
+    let (mut q, mut v) = (vec![0.0; n], vec![0.0; n]);
+    let (mut xc, mut u) = (vec![0.0; nx], [0.0; 3]);
+    let force = |k: usize, u: &[f64; 3], i: usize| -> f64 {
+        let f: f64 = inputs.iter().map(|&(r, c)| m.phi_in[r][i] * c[k]).sum();
+        f + (0..3).map(|a| m.phi_in[drives[a]][i] * u[a]).sum::<f64>()
+    };
+    let mut rec = Recorded {
+        disp: vec![vec![0.0]; rd.len()],
+        vel: vec![vec![0.0]; rv.len()],
+        acc: vec![Vec::new(); ra.len()],
+    };
+    // q'' at t = 0 from the inputs alone (at rest; the ACS's first torque acts from step 0 on).
+    for (h, &r) in rec.acc.iter_mut().zip(&ra) {
+        h.push(
+            (0..n)
+                .map(|i| m.phi_out[r][i] * force(0, &[0.0; 3], i))
+                .sum(),
+        );
+    }
+    for s in 0..steps {
+        if s % cs == 0 {
+            let y: Vec<f64> = reads.iter().map(|&r| dot(&m.phi_out[r], &q)).collect();
+            for a in 0..3 {
+                u[a] =
+                    -(dot(&acs.cd[a * nx..(a + 1) * nx], &xc) + dot(&acs.dd[3 * a..3 * a + 3], &y));
+            }
+            xc = (0..nx)
+                .map(|i| {
+                    dot(&acs.ad[i * nx..(i + 1) * nx], &xc) + dot(&acs.bd[3 * i..3 * i + 3], &y)
+                })
+                .collect();
+        }
+        let mut qdd = vec![0.0; n];
+        for i in 0..n {
+            let (f0, f1) = (force(s, &u, i), force(s + 1, &u, i));
+            let c = &coef[i];
+            let dq = c.e[0][0] * q[i] + c.e[0][1] * v[i] + c.g0[0] * f0 + c.g1[0] * f1;
+            let dv = c.e[1][0] * q[i] + c.e[1][1] * v[i] + c.g0[1] * f0 + c.g1[1] * f1;
+            q[i] += dq;
+            v[i] += dv;
+            qdd[i] = f1 - 2.0 * m.zeta[i] * m.omega[i] * v[i] - m.omega[i] * m.omega[i] * q[i];
+        }
+        for (h, &r) in rec.disp.iter_mut().zip(&rd) {
+            h.push(dot(&m.phi_out[r], &q));
+        }
+        for (h, &r) in rec.vel.iter_mut().zip(&rv) {
+            h.push(dot(&m.phi_out[r], &v));
+        }
+        for (h, &r) in rec.acc.iter_mut().zip(&ra) {
+            h.push(dot(&m.phi_out[r], &qdd));
+        }
+    }
+    rec
+}
+
+/// (b) An MMC case re-simulated end to end from the export alone: the predictor model with
+/// its own ACS gives `a_pred` and the base velocity; the command `-J_assumed a_pred` in
+/// impulse-consistent samples, the lag (rate from case.json), the lagged samples made
+/// impulse-consistent again (README.txt of the export); the truth model with the
+/// disturbances, its ACS and the applied torque at the gimbal inputs. Its compensated LOS
+/// equals the pipeline's to 1e-9 of the LOS range (same arithmetic up to summation order:
+/// measured 4e-16; leaving out the second correction gives 9e-7, a wrong sign or inertia
+/// fails by the whole LOS).
+#[test]
+fn mmc_case_resimulated_from_the_export_matches_the_pipeline() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = scenario(
+        d.path(),
+        "",
+        r#"compensation = "mmc"
+predictor_modes = "rigid+22"
+lag_rate = 5.0
+assumed_inertia_factor = 1.5"#,
+    );
+    let out = d.path().join("export");
+    let o = export(&sc, &out);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let cj = json(&out.join("case.json"));
+    let dt = cj["dt_s"].as_f64().unwrap();
+    let steps = cj["steps"].as_u64().unwrap() as usize;
+    let acs = read_acs(&out);
+    let (header, cols) = read_csv(&out.join("disturbances.csv"));
+    let dist: Vec<(String, Vec<f64>)> = header[1..]
+        .iter()
+        .cloned()
+        .zip(cols[1..].iter().cloned())
+        .collect();
+    let axes = cj["axes"].as_array().unwrap();
+    let field = |a: &serde_json::Value, k: &str| a[k].as_str().unwrap().to_string();
+    let base: Vec<String> = axes.iter().map(|a| field(a, "base")).collect();
+    let los: Vec<String> = axes.iter().map(|a| field(a, "los")).collect();
+    let torque_in: Vec<String> = axes.iter().map(|a| field(a, "gimbal_torque")).collect();
+    let j_assumed: Vec<f64> = axes
+        .iter()
+        .map(|a| a["mirror_inertia_assumed_kg_m2"].as_f64().unwrap())
+        .collect();
+    let lag = LagFilter::new(cj["lag_rate_per_s"].as_f64(), dt);
+
+    let pred = closed_loop(
+        &read_export(&out.join("predictor")),
+        &acs,
+        dt,
+        steps,
+        &dist,
+        (&[], &base, &base),
+    );
+    let mut inputs = dist.clone();
+    for a in 0..axes.len() {
+        let cmd: Vec<f64> = impulse_consistent(&pred.acc[a], &pred.vel[a], dt)
+            .into_iter()
+            .map(|x| -j_assumed[a] * x)
+            .collect();
+        let ta = lag.apply(&cmd);
+        let mut integral = vec![0.0];
+        for x in lag.step_integrals(&cmd, &ta) {
+            integral.push(integral.last().unwrap() + x);
+        }
+        inputs.push((torque_in[a].clone(), impulse_consistent(&ta, &integral, dt)));
+    }
+    let truth = closed_loop(
+        &read_export(&out.join("truth")),
+        &acs,
+        dt,
+        steps,
+        &inputs,
+        (&los, &[], &[]),
+    );
+
+    let (study, case) = from_scenario(&Scenario::read(&sc).unwrap(), &sc).unwrap();
+    let outcome = study.run(&CpuBackend::new(), &[case], Some(1)).unwrap();
+    let h = outcome[0].history.as_ref().unwrap();
+    let channels: BTreeMap<&str, &Vec<f64>> =
+        h.channels.iter().map(|c| (c.0.as_str(), &c.2)).collect();
+    for (name, mine) in ["los_roll", "los_yaw"].iter().zip(&truth.disp) {
+        let theirs = channels[name];
+        assert_eq!(theirs.len(), mine.len(), "{name}");
+        let range = theirs.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let worst = mine
+            .iter()
+            .zip(theirs.iter())
+            .fold(0.0f64, |a, (x, y)| a.max((x * ARCSEC_PER_RAD - y).abs()));
+        println!("{name}: max |LOS| {range:.4e} arcsec, re-simulation differs by {worst:.3e} ({:.2e} relative)", worst / range);
+        assert!(
+            range > 1e-3,
+            "{name}: the compensated LOS must move ({range:e} arcsec)"
+        );
+        assert!(worst <= 1e-9 * range, "{name}: {worst:e} vs {range:e}");
+    }
+    // And the compensation did something: the LOS moves far less than the mount (the
+    // assumed inertia 1.5 x the true one overcompensates by half: LOS ~ -0.5 x base).
+    let span = |c: &[f64]| {
+        c.iter().cloned().fold(f64::MIN, f64::max) - c.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    let (base_pp, los_pp) = (span(channels["base_roll"]), span(channels["los_roll"]));
+    assert!(
+        los_pp < 0.7 * base_pp,
+        "LOS {los_pp} vs base {base_pp} arcsec p-p"
+    );
 }
 
 /// Asserts a clean user error: exit 2, one line on stderr containing every needle, no panic,
