@@ -618,8 +618,8 @@ fn closed_loop(
     for s in 0..steps {
         if s % cs == 0 {
             let y: Vec<f64> = reads.iter().map(|&r| dot(&m.phi_out[r], &q)).collect();
-            for a in 0..3 {
-                u[a] =
+            for (a, ua) in u.iter_mut().enumerate() {
+                *ua =
                     -(dot(&acs.cd[a * nx..(a + 1) * nx], &xc) + dot(&acs.dd[3 * a..3 * a + 3], &y));
             }
             xc = (0..nx)
