@@ -403,3 +403,92 @@ fn missing_inputs_file() {
     ]);
     assert_user_error(&o, &["missing.csv"]);
 }
+
+/// `simulate --truncate-above`: the example chain cut at 3 Hz (its 4.68 Hz mode dropped)
+/// under a slow 0.05 Hz torque. Once the dropped mode's start transient has decayed
+/// (zeta 0.005 at 4.68 Hz: e-folding 6.8 s; compared from 40 s), the truncated run with
+/// the static correction matches the full run to 1 % of the correction itself (its own
+/// error is the dropped mode's dynamic amplification (0.05/4.68)^2 = 1.1e-4 and damping
+/// lag 2 zeta 0.05/4.68 = 1.1e-4 of it), while the run without the correction (the same
+/// output minus D u) misses by the whole correction. Bad cut-offs exit 2.
+#[test]
+fn simulate_truncated_with_static_correction_matches_the_full_model() {
+    let d = tempfile::tempdir().unwrap();
+    let model = example(d.path());
+    let inputs = d.path().join("in.csv");
+    let mut csv = String::from("t,bus_torque,instrument_torque\n");
+    for k in 0..=600 {
+        let t = k as f64 * 0.1;
+        let u = (2.0 * std::f64::consts::PI * 0.05 * t).sin();
+        csv += &format!("{t},{u},{}\n", -0.5 * u);
+    }
+    write(&inputs, &csv);
+    let run = |extra: &[&str], out: &Path| {
+        let mut args = vec![
+            "simulate",
+            "--model",
+            model.to_str().unwrap(),
+            "--inputs",
+            inputs.to_str().unwrap(),
+            "--dt",
+            "0.01",
+            "--out",
+            out.to_str().unwrap(),
+            "--windows",
+            "1,9",
+        ];
+        args.extend_from_slice(extra);
+        mmcsim(&args)
+    };
+    let read = |out: &Path| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(out.join("outputs.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    let (full_dir, cut_dir) = (d.path().join("full"), d.path().join("cut"));
+    let o = run(&[], &full_dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&["--truncate-above", "3"], &cut_dir);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("APPROXIMATION: 3 of 4 modes"));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(cut_dir.join("jitter.json")).unwrap())
+            .unwrap();
+    assert_eq!(j["truncation"]["modes_integrated"], 3);
+    assert_eq!(j["truncation"]["cutoff_hz"], 3.0);
+
+    let loaded = mmcsim::io::model_files::load_model(&model).unwrap();
+    let t = mmcsim::model::truncation::truncate(&loaded.model, 3.0, "x").unwrap();
+    let (full, cut) = (read(&full_dir), read(&cut_dir));
+    let (mut worst_corrected, mut worst_uncorrected, mut correction) = (0.0f64, 0.0f64, 0.0f64);
+    for (f, c) in full.iter().zip(&cut).filter(|(f, _)| f[0] >= 40.0) {
+        let u = (2.0 * std::f64::consts::PI * 0.05 * c[0]).sin();
+        for r in 0..4 {
+            let du = t.residual[(r, 0)] * u + t.residual[(r, 1)] * (-0.5 * u);
+            correction = correction.max(du.abs());
+            worst_corrected = worst_corrected.max((c[r + 1] - f[r + 1]).abs());
+            worst_uncorrected = worst_uncorrected.max((c[r + 1] - du - f[r + 1]).abs());
+        }
+    }
+    assert!(correction > 0.0);
+    assert!(
+        worst_corrected < 0.01 * correction,
+        "corrected {worst_corrected:e} vs correction {correction:e}"
+    );
+    assert!(
+        worst_uncorrected > 0.5 * correction,
+        "uncorrected {worst_uncorrected:e} vs correction {correction:e}"
+    );
+
+    for bad in ["0", "-2", "nan"] {
+        let out = d.path().join(format!("bad{bad}"));
+        let o = run(&["--truncate-above", bad], &out);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--truncate-above"), "{}", stderr(&o));
+        assert_eq!(stderr(&o).trim().lines().count(), 1, "{}", stderr(&o));
+        assert!(!out.join("outputs.csv").exists());
+    }
+}

@@ -1,6 +1,7 @@
 //! `mmcsim simulate`: one model, inputs from CSV, outputs to CSV and jitter to JSON.
 
 use crate::model::row_major;
+use crate::model::truncation::truncate;
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -35,6 +36,11 @@ pub struct SimulateArgs {
     /// Input interpolation between samples: first-order hold (linear) or zero-order hold.
     #[arg(long, value_enum, default_value = "foh")]
     pub hold: HoldArg,
+    /// APPROXIMATION, off by default: integrate only the modes at or below this frequency
+    /// (Hz) and add the static (residual-flexibility) response of the others to the
+    /// displacement outputs. Check its error against a full run first (docs/models.md).
+    #[arg(long, value_name = "HZ", allow_negative_numbers = true)]
+    pub truncate_above: Option<f64>,
     /// Backend options.
     #[command(flatten)]
     pub backend: crate::cli::run::BackendArgs,
@@ -60,7 +66,12 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         ));
     }
     let loaded = load_model(&a.model)?;
-    let model = &loaded.model;
+    let truncated = match a.truncate_above {
+        Some(hz) => Some(truncate(&loaded.model, hz, "--truncate-above")?),
+        None => None,
+    };
+    // The model the integrator advances: the kept modes when truncating.
+    let model = truncated.as_ref().map_or(&loaded.model, |t| &t.model);
     if model.outputs.is_empty() {
         return Err(Error::input(
             loaded.path.display().to_string(),
@@ -123,15 +134,43 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     writeln!(csv).map_err(io)?;
     let t0 = table.t[0];
     let dt = a.dt;
+    if let Some(t) = &truncated {
+        println!(
+            "APPROXIMATION: {} of {} modes integrated (<= {} Hz), the other {} as a static correction",
+            t.kept.len(),
+            loaded.model.n_modes(),
+            t.cutoff_hz,
+            loaded.model.n_modes() - t.kept.len()
+        );
+    }
+    // The inputs of the current chunk, kept for the static correction (`[k + 1][m]`).
+    let chunk_inputs = std::cell::RefCell::new(Vec::new());
+    // The input the step ends on: the end sample (FOH) or the held start sample (ZOH).
+    let end_row = match a.hold {
+        HoldArg::Foh => 1,
+        HoldArg::Zoh => 0,
+    };
     let progress = crate::cli::progress::Progress::new(steps as u64, "steps");
+    let mut corrected = vec![0.0; p];
     run_open_loop(
         batch.as_mut(),
         steps,
         CHUNK,
-        |step0, k, buf| table.fill_chunk(dt, step0, k, m, buf),
+        |step0, k, buf| {
+            table.fill_chunk(dt, step0, k, m, buf);
+            if truncated.is_some() {
+                chunk_inputs.replace(buf.to_vec());
+            }
+        },
         &mut |step0: usize, k: usize, out: &[f64]| -> Result<()> {
             for s in 0..k {
-                let row = &out[s * p..(s + 1) * p];
+                let mut row = &out[s * p..(s + 1) * p];
+                if let Some(t) = &truncated {
+                    corrected.copy_from_slice(row);
+                    let u = chunk_inputs.borrow();
+                    t.correct(&u[(s + end_row) * m..(s + end_row + 1) * m], &mut corrected);
+                    row = &corrected;
+                }
                 write!(csv, "{}", t0 + (step0 + s + 1) as f64 * dt).map_err(io)?;
                 for (c, &y) in row.iter().enumerate() {
                     meters[c].push(y);
@@ -174,6 +213,12 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         "dt_s": dt,
         "steps": steps,
         "duration_s": steps as f64 * dt,
+        "truncation": truncated.as_ref().map(|t| serde_json::json!({
+            "approximation": "modes above the cut-off replaced by their static response (displacement outputs only)",
+            "cutoff_hz": t.cutoff_hz,
+            "modes_integrated": t.kept.len(),
+            "modes_of_the_model": loaded.model.n_modes(),
+        })),
         "outputs": per_output,
     });
     let jpath = a.out.join("jitter.json");

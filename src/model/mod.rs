@@ -13,6 +13,7 @@ pub mod eos_a1;
 pub mod example;
 pub mod selection;
 pub mod significance;
+pub mod truncation;
 
 pub use selection::ModeSelection;
 
