@@ -168,8 +168,8 @@ mod tests {
             n,
             500,
             |s0, k, buf| {
-                for s in 0..=k {
-                    buf[s] = u((s0 + s) as f64 * h);
+                for (s, b) in buf.iter_mut().enumerate().take(k + 1) {
+                    *b = u((s0 + s) as f64 * h);
                 }
             },
             &mut |_, _, out: &[f64]| {
