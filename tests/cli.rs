@@ -407,10 +407,10 @@ fn missing_inputs_file() {
 /// `simulate --truncate-above`: the example chain cut at 3 Hz (its 4.68 Hz mode dropped)
 /// under a slow 0.05 Hz torque. Once the dropped mode's start transient has decayed
 /// (zeta 0.005 at 4.68 Hz: e-folding 6.8 s; compared from 40 s), the truncated run with
-/// the static correction matches the full run to 1 % of the correction itself (its own
+/// the static correction matches the full run to 0.1 % of the correction itself (its own
 /// error is the dropped mode's dynamic amplification (0.05/4.68)^2 = 1.1e-4 and damping
 /// lag 2 zeta 0.05/4.68 = 1.1e-4 of it), while the run without the correction (the same
-/// output minus D u) misses by the whole correction. Bad cut-offs exit 2.
+/// output minus D u) misses by the whole correction; both holds. Bad cut-offs exit 2.
 #[test]
 fn simulate_truncated_with_static_correction_matches_the_full_model() {
     let d = tempfile::tempdir().unwrap();
@@ -448,40 +448,51 @@ fn simulate_truncated_with_static_correction_matches_the_full_model() {
             .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
             .collect()
     };
-    let (full_dir, cut_dir) = (d.path().join("full"), d.path().join("cut"));
-    let o = run(&[], &full_dir);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&["--truncate-above", "3"], &cut_dir);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("APPROXIMATION: 3 of 4 modes"));
-    let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(cut_dir.join("jitter.json")).unwrap())
-            .unwrap();
-    assert_eq!(j["truncation"]["modes_integrated"], 3);
-    assert_eq!(j["truncation"]["cutoff_hz"], 3.0);
-
     let loaded = mmcsim::io::model_files::load_model(&model).unwrap();
     let t = mmcsim::model::truncation::truncate(&loaded.model, 3.0, "x").unwrap();
-    let (full, cut) = (read(&full_dir), read(&cut_dir));
-    let (mut worst_corrected, mut worst_uncorrected, mut correction) = (0.0f64, 0.0f64, 0.0f64);
-    for (f, c) in full.iter().zip(&cut).filter(|(f, _)| f[0] >= 40.0) {
-        let u = (2.0 * std::f64::consts::PI * 0.05 * c[0]).sin();
-        for r in 0..4 {
-            let du = t.residual[(r, 0)] * u + t.residual[(r, 1)] * (-0.5 * u);
-            correction = correction.max(du.abs());
-            worst_corrected = worst_corrected.max((c[r + 1] - f[r + 1]).abs());
-            worst_uncorrected = worst_uncorrected.max((c[r + 1] - du - f[r + 1]).abs());
+    for hold in ["foh", "zoh"] {
+        let (full_dir, cut_dir) = (
+            d.path().join(format!("full_{hold}")),
+            d.path().join(format!("cut_{hold}")),
+        );
+        let o = run(&["--hold", hold], &full_dir);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = run(&["--hold", hold, "--truncate-above", "3"], &cut_dir);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("APPROXIMATION: 3 of 4 modes"));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(cut_dir.join("jitter.json")).unwrap())
+                .unwrap();
+        assert_eq!(j["truncation"]["modes_integrated"], 3);
+        assert_eq!(j["truncation"]["cutoff_hz"], 3.0);
+        let (full, cut) = (read(&full_dir), read(&cut_dir));
+        let (mut worst_corrected, mut worst_uncorrected, mut correction) = (0.0f64, 0.0f64, 0.0f64);
+        for (f, c) in full.iter().zip(&cut).filter(|(f, _)| f[0] >= 40.0) {
+            // The input the step ends on: the end sample (FOH) or the held one (ZOH).
+            let tu = if hold == "foh" { c[0] } else { c[0] - 0.01 };
+            let u = (2.0 * std::f64::consts::PI * 0.05 * tu).sin();
+            for r in 0..4 {
+                let du = t.residual[(r, 0)] * u + t.residual[(r, 1)] * (-0.5 * u);
+                correction = correction.max(du.abs());
+                worst_corrected = worst_corrected.max((c[r + 1] - f[r + 1]).abs());
+                worst_uncorrected = worst_uncorrected.max((c[r + 1] - du - f[r + 1]).abs());
+            }
         }
+        assert!(correction > 0.0);
+        // FOH: the correction's own error is ~1.6e-4 of it (doc above): bound 1e-3. ZOH: the
+        // dropped mode rings on the held input's stairs (1.5e-3 of the correction, measured),
+        // as large as the choice of the held sample itself makes: bound 1e-2, a consistency
+        // check only.
+        let bound = if hold == "foh" { 1e-3 } else { 1e-2 };
+        assert!(
+            worst_corrected < bound * correction,
+            "{hold}: corrected {worst_corrected:e} vs correction {correction:e}"
+        );
+        assert!(
+            worst_uncorrected > 0.5 * correction,
+            "{hold}: uncorrected {worst_uncorrected:e} vs correction {correction:e}"
+        );
     }
-    assert!(correction > 0.0);
-    assert!(
-        worst_corrected < 0.01 * correction,
-        "corrected {worst_corrected:e} vs correction {correction:e}"
-    );
-    assert!(
-        worst_uncorrected > 0.5 * correction,
-        "uncorrected {worst_uncorrected:e} vs correction {correction:e}"
-    );
 
     for bad in ["0", "-2", "nan"] {
         let out = d.path().join(format!("bad{bad}"));

@@ -16,8 +16,6 @@ use mmcsim::backend::cpu::CpuBackend;
 use mmcsim::discretize::{discretize, Hold};
 use mmcsim::io::arrays::{read_npz_array, Array};
 use mmcsim::io::model_files::load_model;
-use mmcsim::mmc::command::impulse_consistent;
-use mmcsim::mmc::lag::LagFilter;
 use mmcsim::mmc::pipeline::from_scenario;
 use mmcsim::scenario::Scenario;
 use mmcsim::study::sha256::Sha256;
@@ -651,13 +649,14 @@ fn closed_loop(
     rec
 }
 
-/// (b) An MMC case re-simulated end to end from the export alone: the predictor model with
-/// its own ACS gives `a_pred` and the base velocity; the command `-J_assumed a_pred` in
+/// (b) An MMC case re-simulated end to end from the export alone, with the export README's
+/// formulas written in the test (not mmcsim's functions): the predictor model with its own
+/// ACS gives `a_pred` and the base velocity; the command `-J_assumed a_pred` in
 /// impulse-consistent samples, the lag (rate from case.json), the lagged samples made
-/// impulse-consistent again (README.txt of the export); the truth model with the
+/// impulse-consistent again; the truth model with the
 /// disturbances, its ACS and the applied torque at the gimbal inputs. Its compensated LOS
 /// equals the pipeline's to 1e-9 of the LOS range (same arithmetic up to summation order:
-/// measured 4e-16; leaving out the second correction gives 9e-7, a wrong sign or inertia
+/// measured 2e-14 (roll) and 8e-14 (yaw) with the formulas written here; leaving out the second correction gives 9e-7, a wrong sign or inertia
 /// fails by the whole LOS).
 #[test]
 fn mmc_case_resimulated_from_the_export_matches_the_pipeline() {
@@ -693,7 +692,33 @@ assumed_inertia_factor = 1.5"#,
         .iter()
         .map(|a| a["mirror_inertia_assumed_kg_m2"].as_f64().unwrap())
         .collect();
-    let lag = LagFilter::new(cj["lag_rate_per_s"].as_f64(), dt);
+    let rate = cj["lag_rate_per_s"].as_f64().expect("this case has a lag");
+    // The export README's formulas, written here rather than taken from mmcsim.
+    // Sample correction: u_k = s_k + (e_(k-1) + e_k) / 4, e_k = 2 (V_(k+1) - V_k) / dt - s_k - s_(k+1),
+    // e continued as its end values beyond the ends.
+    let correct = |s: &[f64], big_v: &[f64]| -> Vec<f64> {
+        let n = s.len() - 1;
+        let e: Vec<f64> = (0..n)
+            .map(|k| 2.0 * (big_v[k + 1] - big_v[k]) / dt - s[k] - s[k + 1])
+            .collect();
+        (0..=n)
+            .map(|k| s[k] + 0.25 * (e[k.saturating_sub(1)] + e[k.min(n - 1)]))
+            .collect()
+    };
+    // Lag Ta' = a (Tr - Ta) from Ta(0) = 0, Tr linear between samples: the closed form of
+    // one step, and the exact integral of Ta over it, int Tr - (Ta_1 - Ta_0) / a.
+    let lagged = |tr: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let decay = (-rate * dt).exp();
+        let (mut ta, mut integral) = (vec![0.0], vec![0.0]);
+        for k in 0..tr.len() - 1 {
+            let (y0, r0, r1) = (ta[k], tr[k], tr[k + 1]);
+            let slope = (r1 - r0) / dt;
+            let y1 = y0 * decay + r0 * (1.0 - decay) + slope * (dt - (1.0 - decay) / rate);
+            ta.push(y1);
+            integral.push(integral[k] + 0.5 * dt * (r0 + r1) - (y1 - y0) / rate);
+        }
+        (ta, integral)
+    };
 
     let pred = closed_loop(
         &read_export(&out.join("predictor")),
@@ -705,16 +730,12 @@ assumed_inertia_factor = 1.5"#,
     );
     let mut inputs = dist.clone();
     for a in 0..axes.len() {
-        let cmd: Vec<f64> = impulse_consistent(&pred.acc[a], &pred.vel[a], dt)
+        let cmd: Vec<f64> = correct(&pred.acc[a], &pred.vel[a])
             .into_iter()
             .map(|x| -j_assumed[a] * x)
             .collect();
-        let ta = lag.apply(&cmd);
-        let mut integral = vec![0.0];
-        for x in lag.step_integrals(&cmd, &ta) {
-            integral.push(integral.last().unwrap() + x);
-        }
-        inputs.push((torque_in[a].clone(), impulse_consistent(&ta, &integral, dt)));
+        let (ta, integral) = lagged(&cmd);
+        inputs.push((torque_in[a].clone(), correct(&ta, &integral)));
     }
     let truth = closed_loop(
         &read_export(&out.join("truth")),

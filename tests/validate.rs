@@ -155,17 +155,18 @@ fn mls_f32_matches_the_cpu_reference() {
     assert_within("mls", Precision::F32, &c);
 }
 
-/// AMSU in f32 meets the issue's tolerances on every channel: 1e-4 of each history's range
-/// and 0.1 % of each jitter value. This needs the pipeline's rule that an f32 truth keeps its
-/// predictor in f64: with an f32 predictor, the free gimbal mode (omega = 0, J r'' = tau)
-/// integrates the f32 rounding of a_pred twice and the LOS error grows like t^2 (measured
-/// 1.05e-3 of the LOS range after 12 s; 1.3e-5 with the f64 predictor).
+/// AMSU in f32 meets the issue's tolerances: 1e-4 of each LOS history's range and 0.1 % of
+/// each jitter value. This needs the pipeline's rule that an f32 truth keeps its predictor
+/// in f64: with an f32 predictor, the free gimbal mode (omega = 0, J r'' = tau) integrates
+/// the f32 rounding of a_pred twice and the LOS error grows like t^2 (measured on the
+/// earlier 600 kg wing model: 1.05e-3 of the LOS range after 12 s; 1.3e-5 with the f64
+/// predictor).
 ///
-/// The other channels (base, gimbal, torques, a_pred) are held to the same absolute error
-/// scale: 1e-4 of the larger LOS range. Their error is the same f32 state rounding of the
-/// omega = 0 gimbal and rigid modes (it accumulates step by step); measured with the
-/// 1,300 kg wing model: LOS roll 8.7e-5 of its range, gimbal yaw 3.1e-4 of its own range,
-/// which is a tenth of the LOS roll range (so 3.2e-5 of the LOS scale).
+/// The other angle channels (base, gimbal; arcsec) are held to 1e-4 of the larger LOS
+/// range: their error is the same f32 state rounding of the omega = 0 gimbal and rigid
+/// modes, and the yaw gimbal's own range is a tenth of the LOS roll's (measured with the
+/// 1,300 kg wing model: LOS roll 8.7e-5 of its range; gimbal yaw 3.1e-4 of its own range,
+/// 3.2e-5 of the LOS scale). Torques and a_pred (other units) keep 1e-4 of their own range.
 #[test]
 fn amsu_f32_meets_the_issue_tolerances() {
     let Some(b) = gpu(Precision::F32) else { return };
@@ -179,10 +180,12 @@ fn amsu_f32_meets_the_issue_tolerances() {
         .map(|ch| ch.range)
         .fold(0.0f64, f64::max);
     for ch in &case.channels {
-        let (err, scale) = if ch.channel.starts_with("los_") {
+        // Angles (LOS, base, gimbal; arcsec) on the LOS scale, the other channels (torques,
+        // a_pred) on their own range.
+        let (err, scale) = if ch.channel.starts_with("los_") || ch.unit != "arcsec" {
             (ch.max_rel_diff, "its range")
         } else {
-            (ch.max_rel_diff * ch.range / los_scale, "the LOS range")
+            (ch.max_abs_diff / los_scale, "the LOS range")
         };
         assert!(
             err <= t.history,

@@ -69,22 +69,30 @@ mod tests {
             .map(|k| (1.0 - (w * k as f64 * h).cos()) / w)
             .collect();
         let u = impulse_consistent(&acc, &vel, h);
-        // The trapezoid rule's defect per step is h^3 w^2 / 12 of the amplitude (5.6e-7 here);
-        // the corrected samples leave a second difference of it, (w h)^2 / 8 x smaller
-        // still: bound 1e-8 per step, and the velocity error after 20,000 steps stays at
-        // that level (no accumulation) while the trapezoid rule's does not vanish.
-        // Interior steps (the two end steps continue the defect as a constant: a first
-        // difference, h e' / 4, there).
-        let mut worst = 0.0f64;
-        let (mut err_u, mut err_a, mut worst_a) = (0.0f64, 0.0f64, 0.0f64);
+        // Per step, with e_k the trapezoid defect (as an acceleration), the corrected samples
+        // deliver dv + h (e_(k-1) - 2 e_k + e_(k+1)) / 8, so the running sum of the impulse
+        // errors telescopes to h (e_(K+1) - e_K) / 8: bounded by h max|de| / 8 for ever.
+        // The plain samples' running error is the running sum of h e_k / 2 itself.
+        let e: Vec<f64> = (0..n)
+            .map(|k| 2.0 * (vel[k + 1] - vel[k]) / h - acc[k] - acc[k + 1])
+            .collect();
+        let max_de = e
+            .windows(2)
+            .map(|p| (p[1] - p[0]).abs())
+            .fold(0.0, f64::max);
+        let (mut worst, mut worst_a) = (0.0f64, 0.0f64);
+        let (mut run_u, mut run_a, mut worst_run_u, mut worst_run_a) = (0.0, 0.0, 0.0f64, 0.0f64);
         for k in 0..n {
             let dv = vel[k + 1] - vel[k];
             if k > 0 && k + 1 < n {
+                // Interior steps (at the two ends the defect is continued as a constant).
                 worst = worst.max((delivered(&u, k, h) - dv).abs());
             }
             worst_a = worst_a.max((delivered(&acc, k, h) - dv).abs());
-            err_u += delivered(&u, k, h) - dv;
-            err_a += delivered(&acc, k, h) - dv;
+            run_u += delivered(&u, k, h) - dv;
+            run_a += delivered(&acc, k, h) - dv;
+            worst_run_u = worst_run_u.max(run_u.abs());
+            worst_run_a = worst_run_a.max(run_a.abs());
         }
         // Plain samples: the trapezoid defect h^3 w^2 / 12 (4.3e-6 here) per step.
         let trap = h * h * h * w * w / 12.0;
@@ -92,13 +100,20 @@ mod tests {
             worst_a <= 1.01 * trap && worst_a > 0.9 * trap,
             "{worst_a:e} vs {trap:e}"
         );
-        // Corrected: a second difference of the defect, (w h)^2 / 4 of it (5.5e-8); bound 6e-8.
+        // Corrected, per step: a second difference of the defect, (w h)^2 / 4 of the
+        // trapezoid's (5.5e-8 here); bound 6e-8.
         assert!(worst < 6e-8, "per-step impulse error {worst:e}");
-        // Accumulated over 20,000 steps (1.2 s of velocity error budget): both stay bounded
-        // for a pure sine, the corrected one at the level of its end steps.
+        // Corrected, running over the 20,000 steps: the telescoped first difference
+        // (1e-15 for the rounding of 20,000 sums); the plain samples' running error is
+        // 4 / (w h)^2 ~ 80 times larger.
         assert!(
-            err_u.abs() < 2e-7,
-            "accumulated {err_u:e} (plain {err_a:e})"
+            worst_run_u <= h * max_de / 8.0 + 1e-15,
+            "running {worst_run_u:e} vs {:e}",
+            h * max_de / 8.0
+        );
+        assert!(
+            worst_run_a > 20.0 * worst_run_u,
+            "{worst_run_a:e} vs {worst_run_u:e}"
         );
     }
 
@@ -116,7 +131,17 @@ mod tests {
         let net = |x: &[f64]| (0..n).map(|k| delivered(x, k, h)).sum::<f64>() - vel[n];
         // Plain samples: the trapezoid over the jump step delivers 0.5 h instead of 0.75 h.
         assert!((net(&acc) + 0.25 * h).abs() < 1e-15, "{:e}", net(&acc));
-        // Corrected: the velocity after the jump is exact to rounding.
+        // Corrected: the defect e_10 = 0.5 of the jump step is spread over steps 9, 10, 11 as
+        // h (e_(k-1) - 2 e_k + e_(k+1)) / 8 = +h/16, -h/8, +h/16 (zero net), nothing elsewhere.
+        for k in 0..n {
+            let err = delivered(&u, k, h) - (vel[k + 1] - vel[k]);
+            let want = match k {
+                9 | 11 => h / 16.0,
+                10 => -h / 8.0,
+                _ => 0.0,
+            };
+            assert!((err - want).abs() < 1e-15, "step {k}: {err:e} vs {want:e}");
+        }
         assert!(net(&u).abs() < 1e-15, "{:e}", net(&u));
         // And the correction stays local: the two samples of the jump step.
         for k in (0..=n).filter(|k| !(10..=11).contains(k)) {
