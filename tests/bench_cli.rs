@@ -161,10 +161,17 @@ fn the_figures_do_not_depend_on_the_thread_count() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(v["threads"].as_u64(), Some(threads.parse().unwrap()));
-        if cfg!(target_os = "linux") {
-            let (cpu, per_cpu) = (
-                v["cpu_s"].as_f64().unwrap(),
-                v["case_mode_steps_per_cpu_s"].as_f64().unwrap(),
+        // CPU time where the kernel reports it (null elsewhere): positive, at most the
+        // threads' share of the wall time (20 % slack for accounting granularity), and the
+        // rate per CPU-second consistent with it.
+        if let (Some(cpu), Some(per_cpu)) =
+            (v["cpu_s"].as_f64(), v["case_mode_steps_per_cpu_s"].as_f64())
+        {
+            let wall = v["wall_s"].as_f64().unwrap();
+            let n: f64 = threads.parse().unwrap();
+            assert!(
+                cpu > 0.0 && cpu <= 1.2 * n * wall + 1e-3,
+                "cpu {cpu} s, wall {wall} s"
             );
             assert!((per_cpu * cpu / (6.0 * 40.0 * 1500.0) - 1.0).abs() < 1e-9);
         }

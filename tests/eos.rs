@@ -66,7 +66,7 @@ fn significance_survey_finds_the_reports_modes() {
 /// bound); the 9 s and 60 s windows within 12% (the MODIS-T 60 s value is 10.4% low:
 /// docs/reproduction.md). Each scenario runs at its own step (AMSU at 1 ms).
 #[test]
-fn uncompensated_rows_within_ten_percent_of_the_report() {
+fn uncompensated_1s_and_1000s_within_ten_percent_of_the_report() {
     let rows = [
         ("modis_t.toml", [0.4698, 1.0047, 1.9449, 2.4977]),
         ("amsu.toml", [0.1928, 0.2354, 0.2512, 0.2512]),

@@ -818,6 +818,16 @@ fn bad_input_exits_2_and_writes_nothing() {
     let sc = scenario(d.path(), "", "compensation = \"mmc\"\nlag_rat = 5.0");
     assert_refused(&export(&sc, &out), &out, &["case.toml", "lag_rat"]);
 
+    // `--out .` cannot be renamed onto: refused up front, with the reason.
+    let sc = scenario(d.path(), "", r#"compensation = "mmc""#);
+    let dot = mmcsim(&["scenario", "export", sc.to_str().unwrap(), "--out", "."]);
+    assert_eq!(dot.status.code(), Some(2), "{}", stderr(&dot));
+    assert!(
+        stderr(&dot).contains("must name a new directory"),
+        "{}",
+        stderr(&dot)
+    );
+
     let sc = scenario(
         d.path(),
         "",

@@ -280,11 +280,13 @@ impl OpenLoopInputs {
 /// `None` off Linux.
 fn process_cpu_ns() -> Option<u64> {
     let dir = std::fs::read_dir("/proc/self/task").ok()?;
-    Some(
-        dir.filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
-            .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
-            .sum(),
-    )
+    let per_thread: Vec<u64> = dir
+        .filter_map(|e| std::fs::read_to_string(e.ok()?.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .collect();
+    // No readable schedstat at all (a kernel without sched info, a restricted container):
+    // unknown, not zero.
+    (!per_thread.is_empty()).then(|| per_thread.iter().sum())
 }
 
 /// Runs the workload on `backend`: `cases x modes`, `steps` steps, ACS closed every 100 steps.
@@ -371,7 +373,8 @@ pub fn run_bench_jitter(
     let cpu_s = match (cpu0, process_cpu_ns()) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a) as f64 * 1e-9),
         _ => None,
-    };
+    }
+    .filter(|c| *c > 0.0);
 
     let mut los_jitter_1s_max = 0.0f64;
     for c in 0..cases {

@@ -60,6 +60,14 @@ pub fn export(scenario: &Path, out: &Path) -> Result<()> {
 
 /// Refuses an output directory that exists and holds anything (nothing is overwritten).
 fn check_out_dir(out: &Path) -> Result<()> {
+    // The export is renamed into place at the end, so DIR must name a new directory: `.`,
+    // `..` or `/` cannot be renamed onto.
+    if out.file_name().is_none() {
+        return Err(Error::input(
+            format!("--out {}", out.display()),
+            "must name a new directory (e.g. --out case.export), not `.`, `..` or a root",
+        ));
+    }
     if out.exists() {
         let empty = out.is_dir()
             && std::fs::read_dir(out)

@@ -392,7 +392,11 @@ pub struct EosA1Params {
     /// Modes 18-21: bending of the antenna mast, pitch- and yaw-coupled (`roll` 0 by
     /// default: a mass on the roll axis has almost no roll inertia to exchange with the bus).
     pub appendage_modes: [AppendageMode; 4],
-    /// Mode 22: the fundamental solar-array mode (out-of-plane bending, roll).
+    /// Mode 22: the fundamental solar-array mode (out-of-plane bending, roll). Its default
+    /// roll coefficients are derived from the *default* wing ([`MODE22_ROLL_FRACTION`] of
+    /// its roll inertia, [`single_mode_hub_coefficient`]); they are stored values, so a
+    /// caller who changes the wing or bus parameters must set them again (the same two
+    /// functions give them), or [`check_bounds`] may refuse the model.
     pub mode22: KeyMode,
     /// Mode 23: the array's first in-plane bending mode (yaw); frequency from the grid.
     pub mode23: HubShape,
@@ -1092,7 +1096,7 @@ pub fn generate(p: &EosA1Params) -> Result<(ModalModel, BTreeMap<String, toml::V
 
     let two_pi = 2.0 * std::f64::consts::PI;
     let model = ModalModel {
-        name: "EOS A-1 class reference model (mmcsim eos_a1 v1)".into(),
+        name: "EOS A-1 class reference model (mmcsim eos_a1 v2)".into(),
         omega: f_hz.iter().map(|f| two_pi * f).collect(),
         zeta: vec![p.damping; n],
         inputs: INPUTS
@@ -1137,7 +1141,7 @@ fn metadata(p: &EosA1Params, mp: &MassProperties) -> Result<BTreeMap<String, tom
         "generator".into(),
         Value::String("mmcsim::model::eos_a1".into()),
     );
-    meta.insert("generator_version".into(), Value::Integer(1));
+    meta.insert("generator_version".into(), Value::Integer(2));
     for (a, name) in ["roll", "pitch", "yaw"].iter().enumerate() {
         meta.insert(format!("inertia_{name}"), f(mp.inertia[a]));
         meta.insert(format!("hub_inertia_{name}"), f(mp.hub_inertia[a]));
