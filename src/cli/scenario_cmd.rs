@@ -234,7 +234,9 @@ impl Context<'_> {
                 "frequency_factors": c.predictor_frequency_factor.iter()
                     .map(|(m, f)| (format!("{}", m + 1), json!(f)))
                     .collect::<serde_json::Map<_, _>>(),
-                "damping": c.predictor_damping,
+                // The damping the predictor runs with: its own override, else the truth's,
+                // else null (each mode keeps the model's value; predictor/model.npz has them).
+                "damping": c.predictor_damping.or(c.truth_damping),
                 "selection": sc.mmc.predictor_modes,
             })
         });
@@ -322,8 +324,12 @@ EQUATIONS (SI units; every model starts at rest)
          v[k] = Cd x[k] + Dd y[k],  x[k+1] = Ad x[k] + Bd y[k],
          wheel torque at `drives`: u[k] = -v[k], held constant over [k ts, (k+1) ts).
   Predictor (MMC): predictor/ with the disturbances and its own ACS; per compensated axis
-         a_pred = the acceleration of the `base` output.
-  Command: tau_cmd = -J a_pred, J = baseline mirror inertia x assumed_inertia_factor.
+         a_pred = the acceleration of the `base` output at each sample t = k dt, with the
+         force at the END of step k-1: at an ACS sample the wheel torque of the period
+         that is ending (the left limit); a_pred[0] from the t = 0 inputs, wheel torque 0.
+         Velocity V (for the sample correction) likewise, V[0] = 0.
+  Command: tau_cmd = -J a_pred, J = baseline mirror inertia x assumed_inertia_factor
+         (mmcsim's tau_cmd history holds the corrected samples, see below).
   Lag: Ta' = a (Tr - Ta), Ta(0) = 0, Tr = tau_cmd, {lag};
          advanced exactly for Tr linear between samples.
   Truth: truth/ with the disturbances, its own ACS and Ta at the `gimbal_torque` inputs

@@ -5,8 +5,11 @@
 //!    (gimbal modes removed), optional frequency and damping errors, the ACS, and the
 //!    disturbances; it gives the predicted base angular acceleration `a_pred` of each
 //!    compensated axis.
-//! 2. **Command**: `tau_cmd = -J_assumed * a_pred` per axis.
-//! 3. **Lag**: `Ta' = a (Tr - Ta)` ([`super::lag::LagFilter`]), or none.
+//! 2. **Command**: `tau_cmd = -J_assumed * a_pred` per axis, sampled so that the straight
+//!    lines between samples deliver each step's exact impulse ([`super::command`]; the
+//!    `tau_cmd` history holds these corrected samples).
+//! 3. **Lag**: `Ta' = a (Tr - Ta)` ([`super::lag::LagFilter`]), or none; its samples
+//!    corrected the same way from the lag's exact step integrals.
 //! 4. **Truth**: every mode, the disturbances, the ACS, and the applied torque at the
 //!    gimbal DOFs: the gimbal mode turns the mirror relative to its base (`J r'' = tau`)
 //!    and the reaction `-tau` on the mount disturbs the platform. LOS = base + r.
