@@ -22,6 +22,7 @@ use serde_json::json;
 
 use crate::error::{Error, Result};
 use crate::io::arrays::write_npz;
+use crate::io::atomic::{require_new_or_empty_dir, write_dir_atomically};
 use crate::io::model_files::export_model;
 use crate::mmc::pipeline::{from_scenario, CaseSpec, Study};
 use crate::model::{row_major, ModalModel};
@@ -68,51 +69,11 @@ fn check_out_dir(out: &Path) -> Result<()> {
             "must name a new directory (e.g. --out case.export), not `.`, `..` or a root",
         ));
     }
-    if out.exists() {
-        let empty = out.is_dir()
-            && std::fs::read_dir(out)
-                .map_err(|e| Error::io(out, e))?
-                .next()
-                .is_none();
-        if !empty {
-            return Err(Error::input(
-                format!("--out {}", out.display()),
-                "already exists and is not an empty directory; choose a new output directory",
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// Calls `write` on a fresh temporary directory beside `out` and renames it to `out` when
-/// `write` succeeds; removes it otherwise.
-fn write_dir_atomically(out: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
-    let name = out
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "export".into());
-    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    let result = (|| {
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        }
-        std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        write(&tmp)?;
-        if out.exists() {
-            // Checked empty by `check_out_dir`; `rename` will not replace a directory everywhere.
-            std::fs::remove_dir(out).map_err(|e| Error::io(out, e))?;
-        }
-        std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    result
+    require_new_or_empty_dir(
+        out,
+        &format!("--out {}", out.display()),
+        "already exists and is not an empty directory; choose a new output directory",
+    )
 }
 
 /// Everything the files are made of.

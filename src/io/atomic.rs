@@ -67,3 +67,52 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
     f.write_all(contents).map_err(|e| Error::io(path, e))?;
     f.commit()
 }
+
+/// Refuses `dir` unless it does not exist or is an empty directory (nothing is ever
+/// overwritten): the error names `place` and says `message`.
+pub fn require_new_or_empty_dir(dir: &Path, place: &str, message: &str) -> Result<()> {
+    if dir.exists() {
+        let empty = dir.is_dir()
+            && std::fs::read_dir(dir)
+                .map_err(|e| Error::io(dir, e))?
+                .next()
+                .is_none();
+        if !empty {
+            return Err(Error::input(place, message));
+        }
+    }
+    Ok(())
+}
+
+/// A directory that appears only when complete: calls `write` on a fresh temporary
+/// directory `.NAME.partial-PID` beside `out` and renames it to `out` when `write`
+/// succeeds; removes it otherwise. `out` must not exist or be empty
+/// ([`require_new_or_empty_dir`]); an empty `out` is replaced.
+pub fn write_dir_atomically(out: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let name = out
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let result = (|| {
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        }
+        std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        write(&tmp)?;
+        if out.exists() {
+            // Empty (checked by the caller); `rename` will not replace a directory everywhere.
+            std::fs::remove_dir(out).map_err(|e| Error::io(out, e))?;
+        }
+        std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result
+}

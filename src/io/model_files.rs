@@ -229,36 +229,12 @@ pub fn save_model(
     dir: &Path,
 ) -> Result<()> {
     model.validate(&dir.display().to_string())?;
-    if dir.exists() {
-        let empty = std::fs::read_dir(dir)
-            .map_err(|e| Error::io(dir, e))?
-            .next()
-            .is_none();
-        if !empty {
-            return Err(Error::input(
-                dir.display().to_string(),
-                "already exists and is not empty; choose a new output directory",
-            ));
-        }
-        std::fs::remove_dir(dir).map_err(|e| Error::io(dir, e))?;
-    }
-    let parent = dir
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
-    let tmp = parent.join(format!(
-        ".{}.partial-{}",
-        dir.file_name()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
-    let result = (|| {
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        }
-        std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    crate::io::atomic::require_new_or_empty_dir(
+        dir,
+        &dir.display().to_string(),
+        "already exists and is not empty; choose a new output directory",
+    )?;
+    crate::io::atomic::write_dir_atomically(dir, |tmp| {
         let n = model.n_modes();
         let (pi, po) = (row_major(&model.phi_in), row_major(&model.phi_out));
         write_npz(
@@ -283,13 +259,8 @@ pub fn save_model(
         let text = toml::to_string(&manifest)
             .map_err(|e| Error::Numerical(format!("cannot write model manifest: {e}")))?;
         let mpath = tmp.join(MANIFEST);
-        std::fs::write(&mpath, text).map_err(|e| Error::io(&mpath, e))?;
-        std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    result
+        std::fs::write(&mpath, text).map_err(|e| Error::io(&mpath, e))
+    })
 }
 
 /// The interchange export used by other tools to re-simulate a model independently:

@@ -7,6 +7,34 @@ use plotters::prelude::*;
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
 
+/// The drawing area a figure is drawn on.
+pub type Canvas<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+/// The error of a failed drawing call, naming the figure's file.
+pub type DrawError<'a> = dyn Fn(&dyn std::fmt::Display) -> Error + 'a;
+
+/// Draws one figure (960 x 540 px, white background) with `draw` and writes it to `path`
+/// atomically. `draw` gets the canvas and the constructor of drawing errors.
+pub fn write_svg(
+    path: &Path,
+    draw: impl FnOnce(&Canvas<'_>, &DrawError<'_>) -> Result<()>,
+) -> Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (960, 540)).into_drawing_area();
+        let err = |e: &dyn std::fmt::Display| {
+            Error::input(
+                path.display().to_string(),
+                format!("cannot draw the figure: {e}"),
+            )
+        };
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        draw(&root, &err)?;
+        root.present().map_err(|e| err(&e))?;
+    }
+    write_atomic(path, svg.as_bytes())
+}
+
 /// One curve: a label and its points.
 pub struct Series<'a> {
     /// Legend text.
@@ -57,16 +85,7 @@ pub fn line_plot(
     y_label: &str,
     series: &[Series<'_>],
 ) -> Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (960, 540)).into_drawing_area();
-        let err = |e: &dyn std::fmt::Display| {
-            Error::input(
-                path.display().to_string(),
-                format!("cannot draw the figure: {e}"),
-            )
-        };
-        root.fill(&WHITE).map_err(|e| err(&e))?;
+    write_svg(path, |root, err| {
         let curves: Vec<Vec<(f64, f64)>> = series.iter().map(|s| envelope(s.x, s.y)).collect();
         let finite = curves
             .iter()
@@ -95,7 +114,7 @@ pub fn line_plot(
         } else {
             y0.abs().max(1e-12) * 0.1
         };
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
             .x_label_area_size(40)
@@ -124,7 +143,6 @@ pub fn line_plot(
             .border_style(BLACK)
             .draw()
             .map_err(|e| err(&e))?;
-        root.present().map_err(|e| err(&e))?;
-    }
-    write_atomic(path, svg.as_bytes())
+        Ok(())
+    })
 }

@@ -81,20 +81,11 @@ pub fn truncate(model: &ModalModel, cutoff_hz: f64, place: &str) -> Result<Trunc
             }
         }
     }
-    let pick =
-        |phi: &DMatrix<f64>| DMatrix::from_fn(phi.nrows(), kept.len(), |r, c| phi[(r, kept[c])]);
-    let cut = ModalModel {
-        name: format!(
-            "{} (modes <= {cutoff_hz} Hz + static correction)",
-            model.name
-        ),
-        omega: kept.iter().map(|&i| model.omega[i]).collect(),
-        zeta: kept.iter().map(|&i| model.zeta[i]).collect(),
-        inputs: model.inputs.clone(),
-        outputs: model.outputs.clone(),
-        phi_in: pick(&model.phi_in),
-        phi_out: pick(&model.phi_out),
-    };
+    let mut cut = model.subset(&kept);
+    cut.name = format!(
+        "{} (modes <= {cutoff_hz} Hz + static correction)",
+        model.name
+    );
     Ok(Truncated {
         model: cut,
         kept,

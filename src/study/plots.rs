@@ -5,9 +5,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::error::{Error, Result};
-use crate::io::atomic::write_atomic;
-use crate::io::plot::{line_plot, Series};
+use crate::error::Result;
+use crate::io::plot::{line_plot, write_svg, Series};
 
 use super::definition::fmt_num;
 use super::summary::{SummarySpec, Table};
@@ -47,17 +46,8 @@ fn histogram(path: &Path, title: &str, x_label: &str, sets: &[(&str, Vec<f64>)])
         })
         .collect();
     let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1) as f64;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (960, 540)).into_drawing_area();
-        let err = |e: &dyn std::fmt::Display| {
-            Error::input(
-                path.display().to_string(),
-                format!("cannot draw the figure: {e}"),
-            )
-        };
-        root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut chart = ChartBuilder::on(&root)
+    write_svg(path, |root, err| {
+        let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(40)
@@ -89,9 +79,8 @@ fn histogram(path: &Path, title: &str, x_label: &str, sets: &[(&str, Vec<f64>)])
             .border_style(BLACK)
             .draw()
             .map_err(|e| err(&e))?;
-        root.present().map_err(|e| err(&e))?;
-    }
-    write_atomic(path, svg.as_bytes())
+        Ok(())
+    })
 }
 
 /// File-name-safe text.

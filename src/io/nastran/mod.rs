@@ -900,19 +900,11 @@ pub fn import_to_dir(
     options: &ImportOptions,
     out: &Path,
 ) -> Result<Imported> {
-    if out.exists() {
-        let empty = out.is_dir()
-            && std::fs::read_dir(out)
-                .map_err(|e| Error::io(out, e))?
-                .next()
-                .is_none();
-        if !empty {
-            return Err(Error::input(
-                out.display().to_string(),
-                "already exists and is not empty; choose a new output directory",
-            ));
-        }
-    }
+    crate::io::atomic::require_new_or_empty_dir(
+        out,
+        &out.display().to_string(),
+        "already exists and is not empty; choose a new output directory",
+    )?;
     let imported = import(results, dofs, damping, options)?;
     save_model(&imported.model, &imported.metadata, out)?;
     Ok(imported)
