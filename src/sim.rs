@@ -92,3 +92,90 @@ pub fn run_closed_loop(
     }
     Ok(())
 }
+
+/// A batch advanced one chunk at a time by its caller: the stepping of
+/// [`run_closed_loop`] with the loop turned inside out, so that several batches (the MMC
+/// predictor and truth) can advance in lockstep, each a chunk at a time.
+///
+/// Each [`advance`](Self::advance) fills the inputs (`[case][steps + 1][channel]`), lets the
+/// control law read the outputs at the sample instant (the last output of the previous chunk,
+/// zero at the start) and add its channels, advances the backend and returns the chunk's
+/// outputs `[case][steps][channel]` for steps `step0 + 1 ..= step0 + steps`. The buffers are
+/// one chunk long: nothing grows with the record.
+pub struct Chunked {
+    batch: Box<dyn crate::backend::Batch>,
+    total: usize,
+    step0: usize,
+    inbuf: Vec<f64>,
+    outbuf: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl Chunked {
+    /// Steps `batch` over `total_steps` steps in chunks of at most `max_chunk` steps.
+    pub fn new(
+        batch: Box<dyn crate::backend::Batch>,
+        total_steps: usize,
+        max_chunk: usize,
+    ) -> Self {
+        let spec = batch.spec();
+        let (b, m, p) = (spec.n_cases, spec.n_inputs, spec.n_outputs());
+        let chunk = max_chunk.max(1);
+        Self {
+            inbuf: vec![0.0; b * (chunk + 1) * m],
+            outbuf: vec![0.0; b * chunk * p],
+            y: vec![0.0; b * p],
+            batch,
+            total: total_steps,
+            step0: 0,
+        }
+    }
+
+    /// Steps done so far (the step of the next chunk's first input sample).
+    pub fn step0(&self) -> usize {
+        self.step0
+    }
+
+    /// Whether the whole record has been stepped.
+    pub fn done(&self) -> bool {
+        self.step0 >= self.total
+    }
+
+    /// The batch's definition.
+    pub fn spec(&self) -> &crate::backend::BatchSpec {
+        self.batch.spec()
+    }
+
+    /// Heap bytes of the chunk buffers (the batch's own memory is the backend's).
+    pub fn buffer_bytes(&self) -> usize {
+        8 * (self.inbuf.len() + self.outbuf.len() + self.y.len())
+    }
+
+    /// Advances by `steps` (at most the chunk length and the steps left); returns
+    /// `(step0, outputs)`.
+    pub fn advance(
+        &mut self,
+        steps: usize,
+        inputs: impl FnOnce(usize, usize, &mut [f64]),
+        control: impl FnOnce(usize, &[f64], &mut [f64]) -> Result<()>,
+    ) -> Result<(usize, &[f64])> {
+        let spec = self.batch.spec();
+        let (b, m, p) = (spec.n_cases, spec.n_inputs, spec.n_outputs());
+        let chunk = self.outbuf.len() / (b * p).max(1);
+        let steps = steps.min(chunk).min(self.total - self.step0);
+        let step0 = self.step0;
+        let ib = &mut self.inbuf[..b * (steps + 1) * m];
+        inputs(step0, steps, ib);
+        control(step0, &self.y, ib)?;
+        let ob = &mut self.outbuf[..b * steps * p];
+        self.batch.advance(steps, ib, ob)?;
+        if steps > 0 {
+            for c in 0..b {
+                let last = &ob[(c * steps + steps - 1) * p..(c * steps + steps) * p];
+                self.y[c * p..(c + 1) * p].copy_from_slice(last);
+            }
+        }
+        self.step0 += steps;
+        Ok((step0, &self.outbuf[..b * steps * p]))
+    }
+}

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 ///
 /// ```toml
 /// [acs]
+/// enabled = true          # false: no ACS (no gyro or wheel DOFs needed)
 /// bandwidth_hz = 0.03
 /// rate_hz = 10.0
 /// inertia = [1.5e4, 4.0e4, 4.5e4]   # optional: taken from the model's rigid modes when absent
@@ -19,6 +20,10 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AcsParams {
+    /// Whether the scenario has an ACS (default true). `false` for a model without rigid-body
+    /// attitude-control DOFs (a cantilevered test article, a flexible-only model): no gyros or
+    /// wheels are bound and the other keys are ignored.
+    pub enabled: bool,
     /// Closed-loop bandwidth, Hz: the -3 dB frequency of `theta / theta_cmd` of each axis.
     pub bandwidth_hz: f64,
     /// Control sample rate, Hz (the wheel torque is held constant between samples).
@@ -47,6 +52,7 @@ pub struct AcsParams {
 impl Default for AcsParams {
     fn default() -> Self {
         AcsParams {
+            enabled: true,
             bandwidth_hz: 0.03,
             rate_hz: 10.0,
             inertia: None,

@@ -27,9 +27,9 @@ pub struct ReproduceArgs {
 }
 
 pub fn run(a: &ReproduceArgs) -> Result<()> {
-    let backend = a.backend.open()?;
+    let backends = a.backend.open_stages()?;
     let t0 = std::time::Instant::now();
-    let records = reproduce(&a.scenarios, backend.as_ref(), &Options { quick: a.quick })?;
+    let records = reproduce(&a.scenarios, backends.stages(), &Options { quick: a.quick })?;
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
     let text = format_tables(&records);
     write_atomic(&a.out.join("reproduce.txt"), text.as_bytes())?;

@@ -9,7 +9,10 @@ use crate::error::{Error, Result};
 use crate::io::atomic::{write_atomic, AtomicFile};
 use crate::io::plot::{line_plot, Series};
 use crate::jitter::WindowJitter;
-use crate::mmc::pipeline::{from_scenario, CaseOutcome, CaseSpec};
+use crate::mmc::pipeline::{
+    from_scenario, predictor_backend_for, CaseHistory, CaseOutcome, CaseSpec, HistorySink,
+    StageBackends,
+};
 use crate::scenario::{Compensation, Scenario};
 
 /// Backend options shared by every command that integrates.
@@ -32,6 +35,36 @@ impl BackendArgs {
         let (b, why) = select_backend(self.backend, self.precision, self.threads)?;
         eprintln!("backend: {why}");
         Ok(b)
+    }
+
+    /// Opens the backends of the MMC pipeline's stages: the selected one for the truth, and
+    /// beside an f32 truth the f64 fast CPU backend for the predictors (same threads).
+    pub fn open_stages(&self) -> Result<OpenStages> {
+        let truth = self.open()?;
+        let predictor = predictor_backend_for(truth.as_ref(), self.threads);
+        if let Some(p) = &predictor {
+            eprintln!(
+                "backend: predictors on {} ({})",
+                p.info().backend,
+                p.info().precision
+            );
+        }
+        Ok(OpenStages { truth, predictor })
+    }
+}
+
+/// The backends of the pipeline's stages, opened.
+pub struct OpenStages {
+    /// The truth's.
+    pub truth: Box<dyn Backend>,
+    /// The predictors', where not the truth's.
+    pub predictor: Option<Box<dyn Backend>>,
+}
+
+impl OpenStages {
+    /// Borrowed, as the pipeline takes them.
+    pub fn stages(&self) -> StageBackends<'_> {
+        StageBackends::new(self.truth.as_ref(), self.predictor.as_deref())
     }
 }
 
@@ -57,16 +90,33 @@ pub fn run(a: &RunArgs) -> Result<()> {
     }
     let sc = Scenario::read(&a.scenario)?;
     let (study, case) = from_scenario(&sc, &a.scenario)?;
-    let backend = a.backend.open()?;
+    let backends = a.backend.open_stages()?;
     let mut cases = vec![CaseSpec::uncompensated()];
     if case.compensation != Compensation::None {
         cases.push(case.clone());
     }
-    let t0 = std::time::Instant::now();
-    let outcomes = study.run(backend.as_ref(), &cases, Some(a.history_every))?;
-    let elapsed = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
-    write_histories(&a.out.join("histories.csv"), &outcomes)?;
+    let t0 = std::time::Instant::now();
+    let rows = (study.steps - study.settle_steps) / a.history_every + 1;
+    let mut sink = CsvHistory::create(&a.out.join("histories.csv"), rows)?;
+    let bar = crate::cli::progress::Progress::new(study.steps as u64, "steps");
+    let jitter = study.run_streaming(
+        backends.stages(),
+        &cases,
+        Some((a.history_every, &mut sink as &mut dyn HistorySink)),
+        &mut |done| bar.set(done as u64),
+    )?;
+    bar.finish();
+    let plots = sink.commit()?;
+    let outcomes: Vec<CaseOutcome> = jitter
+        .into_iter()
+        .zip(plots)
+        .map(|(jitter, h)| CaseOutcome {
+            jitter,
+            history: Some(h),
+        })
+        .collect();
+    let elapsed = t0.elapsed().as_secs_f64();
     let axes = &study.rows.axis_names;
     let table = jitter_table(&study.name, axes, &outcomes);
     write_atomic(&a.out.join("jitter.txt"), table.as_bytes())?;
@@ -75,7 +125,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
         "name": study.name,
         "dt_s": study.dt,
         "duration_s": study.steps as f64 * study.dt,
-        "backend": backend.info(),
+        "backend": backends.truth.info(),
         "unit": "arcsec",
         "axes": axes.iter().enumerate().map(|(i, name)| {
             serde_json::json!({
@@ -95,6 +145,94 @@ pub fn run(a: &RunArgs) -> Result<()> {
     print!("{table}");
     eprintln!("{:.1} s; wrote {}", elapsed, a.out.display());
     Ok(())
+}
+
+/// Most points per channel kept for the figures (the CSV has every row).
+const PLOT_POINTS: usize = 20_000;
+
+/// `histories.csv`, written row by row as the pipeline records them (the uncompensated case's
+/// LOS, then every channel of the compensated case), plus a copy thinned to at most
+/// [`PLOT_POINTS`] rows for the figures: memory independent of the record length.
+struct CsvHistory {
+    path: PathBuf,
+    file: Option<AtomicFile>,
+    /// Keep every `stride`-th row for the figures.
+    stride: usize,
+    row: usize,
+    plots: Vec<CaseHistory>,
+}
+
+impl CsvHistory {
+    fn create(path: &Path, rows: usize) -> Result<Self> {
+        Ok(Self {
+            path: path.to_path_buf(),
+            file: Some(AtomicFile::create(path)?),
+            stride: rows.div_ceil(PLOT_POINTS).max(1),
+            row: 0,
+            plots: Vec::new(),
+        })
+    }
+
+    /// Finishes the file (nothing is left under the final name if the run failed first) and
+    /// returns the thinned histories.
+    fn commit(mut self) -> Result<Vec<CaseHistory>> {
+        self.file.take().expect("open until committed").commit()?;
+        Ok(self.plots)
+    }
+
+    /// The columns written: case 0's LOS channels, every channel of the others.
+    fn written(&self, case: usize, name: &str) -> bool {
+        case > 0 || name.starts_with("los_")
+    }
+}
+
+impl HistorySink for CsvHistory {
+    fn begin(&mut self, channels: &[Vec<(String, String)>]) -> Result<()> {
+        let mut head = String::from("t");
+        for (c, ch) in channels.iter().enumerate() {
+            for (name, unit) in ch.iter().filter(|(n, _)| self.written(c, n)) {
+                let suffix = if c == 0 { "_uncompensated" } else { "" };
+                head += &format!(",{name}{suffix}[{unit}]");
+            }
+        }
+        let f = self.file.as_mut().expect("open");
+        writeln!(f, "{head}").map_err(|e| Error::io(&self.path, e))?;
+        self.plots = channels
+            .iter()
+            .map(|ch| CaseHistory {
+                every: 0,
+                t: Vec::new(),
+                channels: ch
+                    .iter()
+                    .map(|(n, u)| (n.clone(), u.clone(), Vec::new()))
+                    .collect(),
+            })
+            .collect();
+        Ok(())
+    }
+
+    fn record(&mut self, t: f64, values: &[Vec<f64>]) -> Result<()> {
+        let mut line = format!("{t}");
+        for (c, (v, h)) in values.iter().zip(&self.plots).enumerate() {
+            for (x, (name, _, _)) in v.iter().zip(&h.channels) {
+                if self.written(c, name) {
+                    line += &format!(",{x:e}");
+                }
+            }
+        }
+        let f = self.file.as_mut().expect("open");
+        writeln!(f, "{line}").map_err(|e| Error::io(&self.path, e))?;
+        if self.row.is_multiple_of(self.stride) {
+            for (h, v) in self.plots.iter_mut().zip(values) {
+                h.t.push(t);
+                for (ch, &x) in h.channels.iter_mut().zip(v) {
+                    ch.2.push(x);
+                }
+            }
+        }
+        self.row += 1;
+        Ok(())
+    }
 }
 
 /// The jitter table in the report's layout (arcsec).
@@ -120,40 +258,6 @@ pub fn jitter_table(name: &str, axes: &[String], outcomes: &[CaseOutcome]) -> St
         }
     }
     s
-}
-
-fn write_histories(path: &Path, outcomes: &[CaseOutcome]) -> Result<()> {
-    let unc = outcomes[0].history.as_ref().expect("history");
-    let comp = outcomes.get(1).and_then(|o| o.history.as_ref());
-    let mut f = AtomicFile::create(path)?;
-    let io = |e| Error::io(path, e);
-    write!(f, "t").map_err(io)?;
-    for (name, unit, _) in &unc.channels {
-        if name.starts_with("los_") {
-            write!(f, ",{name}_uncompensated[{unit}]").map_err(io)?;
-        }
-    }
-    if let Some(c) = comp {
-        for (name, unit, _) in &c.channels {
-            write!(f, ",{name}[{unit}]").map_err(io)?;
-        }
-    }
-    writeln!(f).map_err(io)?;
-    for k in 0..unc.t.len() {
-        write!(f, "{}", unc.t[k]).map_err(io)?;
-        for (name, _, v) in &unc.channels {
-            if name.starts_with("los_") {
-                write!(f, ",{:e}", v[k]).map_err(io)?;
-            }
-        }
-        if let Some(c) = comp {
-            for (_, _, v) in &c.channels {
-                write!(f, ",{:e}", v[k]).map_err(io)?;
-            }
-        }
-        writeln!(f).map_err(io)?;
-    }
-    f.commit()
 }
 
 fn write_figures(dir: &Path, name: &str, outcomes: &[CaseOutcome]) -> Result<()> {

@@ -36,6 +36,12 @@ pub fn export(scenario: &Path, out: &Path) -> Result<()> {
     let bytes = std::fs::read(scenario).map_err(|e| Error::io(scenario, e))?;
     let (study, case) = from_scenario(&sc, scenario)?;
     let place = scenario.display().to_string();
+    if study.acs.is_none() {
+        return Err(Error::input(
+            format!("{place}: acs.enabled"),
+            "the export describes the case with its attitude control (acs.npz, the README's equations); this scenario has none, so there is nothing it could export faithfully",
+        ));
+    }
     let predictor = study.predictor_model(&case).map_err(|e| match e {
         // The pipeline's message names the field only; add the file.
         Error::Input { place: p, what } => Error::input(format!("{place}: {p}"), what),
@@ -130,7 +136,12 @@ impl Context<'_> {
     }
 
     fn write_acs(&self, dir: &Path) -> Result<()> {
-        let d = &self.study.acs.discrete;
+        let d = &self
+            .study
+            .acs
+            .as_ref()
+            .expect("export checks the ACS")
+            .discrete;
         let n = d.n_states();
         let (ad, bd, cd, dd) = (
             row_major(&d.ad),
@@ -150,9 +161,9 @@ impl Context<'_> {
         )?;
         let rows = &self.study.rows;
         let acs = json!({
-            "reads": rows.gyro.iter().map(|&r| self.output_name(r)).collect::<Vec<_>>(),
+            "reads": rows.gyro.iter().flatten().map(|&r| self.output_name(r)).collect::<Vec<_>>(),
             "reads_quantity": "displacement (rad), sampled at t = k ts",
-            "drives": rows.wheel.iter().map(|&r| self.input_name(r)).collect::<Vec<_>>(),
+            "drives": rows.wheel.iter().flatten().map(|&r| self.input_name(r)).collect::<Vec<_>>(),
             "drives_unit": "N*m",
             "n_states": n,
             "law": "v[k] = Cd x[k] + Dd y[k]; x[k+1] = Ad x[k] + Bd y[k]; x[0] = 0",
@@ -310,7 +321,7 @@ EQUATIONS (SI units; every model starts at rest)
             rows = st.steps + 1,
             settle = st.settle_steps,
             dt = st.dt,
-            ts = st.acs.discrete.ts,
+            ts = st.acs.as_ref().expect("export checks the ACS").discrete.ts,
             cs = st.control_steps,
         )
     }

@@ -76,7 +76,7 @@ pub fn study(a: &StudyArgs) -> Result<()> {
     for r in &reqs {
         r.columns(&spec)?;
     }
-    let backend = a.backend.open()?;
+    let backends = a.backend.open_stages()?;
     let opts = RunOptions {
         out: a.out.clone(),
         shard,
@@ -97,7 +97,7 @@ pub fn study(a: &StudyArgs) -> Result<()> {
         range.end,
         &plan.hash[..16]
     );
-    let r = run_study(&plan, backend.as_ref(), &opts)?;
+    let r = run_study(&plan, backends.stages(), &opts)?;
     let summary = std::fs::read_to_string(a.out.join("summary.txt"))
         .map_err(|e| Error::io(&a.out.join("summary.txt"), e))?;
     print!("{summary}");

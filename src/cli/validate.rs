@@ -39,7 +39,9 @@ use crate::backend::cpu::CpuBackend;
 use crate::backend::select::{select_backend, BackendKind};
 use crate::backend::{Backend, BackendInfo, Precision};
 use crate::error::{Error, Result};
-use crate::mmc::pipeline::{from_scenario, CaseOutcome, CaseSpec, Study};
+use crate::mmc::pipeline::{
+    from_scenario, predictor_backend_for, CaseOutcome, CaseSpec, StageBackends, Study,
+};
 use crate::scenario::Scenario;
 
 /// Step between consecutive cases' parameter scale factors: case `i` scales by `1 + 0.01 i`.
@@ -397,10 +399,16 @@ pub fn validate_study(
     backend: &dyn Backend,
 ) -> Result<Validation> {
     let t0 = Instant::now();
-    let cpu = study.run(reference, cases, Some(1))?;
+    let cpu = study.run(StageBackends::uniform(reference), cases, Some(1))?;
     let cpu_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
-    let other = study.run(backend, cases, Some(1))?;
+    // The backend under test with the predictor backend the command line would give it.
+    let predictor = predictor_backend_for(backend, None);
+    let other = study.run(
+        StageBackends::new(backend, predictor.as_deref()),
+        cases,
+        Some(1),
+    )?;
     let other_s = t1.elapsed().as_secs_f64();
     let comparison = compare(&study.rows.axis_names, &cpu, &other)?;
     Ok(Validation {

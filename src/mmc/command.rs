@@ -51,6 +51,58 @@ pub fn impulse_consistent(acc: &[f64], vel: &[f64], h: f64) -> Vec<f64> {
         .collect()
 }
 
+/// [`impulse_consistent`] one sample at a time, for the streaming pipeline: the same
+/// arithmetic in the same order, so the corrected samples are bit-identical to the
+/// whole-record function's.
+///
+/// Sample `u_k` needs the defects `e_(k-1)` and `e_k`, so it comes out when sample `k + 1`
+/// goes in ([`push`](Self::push) returns it); the last one, `u_n`, comes from
+/// [`finish`](Self::finish), which continues the end defect (`e_n := e_(n-1)`) as the
+/// whole-record function does (and `e_(-1) := e_0` at the start).
+#[derive(Debug, Clone)]
+pub struct ImpulseCorrector {
+    h: f64,
+    /// The latest sample `(s_k, V_k)`, if any.
+    last: Option<(f64, f64)>,
+    /// The defect of the step before the latest sample, `e_(k-1)` (None before two samples).
+    e_prev: Option<f64>,
+}
+
+impl ImpulseCorrector {
+    /// A corrector for steps of `h` seconds.
+    pub fn new(h: f64) -> Self {
+        Self {
+            h,
+            last: None,
+            e_prev: None,
+        }
+    }
+
+    /// Takes sample `k + 1` (`acc`, its running integral `vel`) and returns the corrected
+    /// sample `u_k` (None for the first sample).
+    pub fn push(&mut self, acc: f64, vel: f64) -> Option<f64> {
+        let out = self.last.map(|(a0, v0)| {
+            // The same expression as `impulse_consistent`: the defect of the step just closed.
+            let e = 2.0 * (vel - v0) / self.h - a0 - acc;
+            let before = self.e_prev.unwrap_or(e);
+            self.e_prev = Some(e);
+            a0 + 0.25 * (before + e)
+        });
+        self.last = Some((acc, vel));
+        out
+    }
+
+    /// The last corrected sample `u_n`, once the record's final sample has been pushed
+    /// (the sample itself when it was the only one; None when nothing was pushed).
+    pub fn finish(&self) -> Option<f64> {
+        let (a, _) = self.last?;
+        Some(match self.e_prev {
+            Some(e) => a + 0.25 * (e + e),
+            None => a,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -153,6 +205,31 @@ mod tests {
                 acc[k]
             );
         }
+    }
+
+    /// The streaming corrector is the whole-record function, bit for bit, for every length.
+    #[test]
+    fn streaming_corrector_equals_the_whole_record_function() {
+        let h = 1e-3;
+        for n in 0..40usize {
+            let acc: Vec<f64> = (0..=n)
+                .map(|k| (k as f64 * 0.37).sin() * 3.0 + 0.1)
+                .collect();
+            let vel: Vec<f64> = (0..=n).map(|k| (k as f64 * 0.11).cos() * 1e-3).collect();
+            let want = impulse_consistent(&acc, &vel, h);
+            let mut c = ImpulseCorrector::new(h);
+            let mut got: Vec<f64> = acc
+                .iter()
+                .zip(&vel)
+                .filter_map(|(&a, &v)| c.push(a, v))
+                .collect();
+            got.extend(c.finish());
+            assert_eq!(got.len(), want.len(), "n = {n}");
+            for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.to_bits(), w.to_bits(), "n = {n}, sample {k}: {g} vs {w}");
+            }
+        }
+        assert_eq!(ImpulseCorrector::new(h).finish(), None);
     }
 
     #[test]

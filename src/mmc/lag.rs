@@ -116,6 +116,52 @@ impl LagFilter {
     }
 }
 
+/// [`LagFilter::apply`] and the running sum of [`LagFilter::step_integrals`], one sample at a
+/// time: the same arithmetic in the same order as the whole-record functions, so the
+/// streaming pipeline's lagged torque is bit-identical to theirs.
+#[derive(Debug, Clone)]
+pub struct LagStream {
+    filter: LagFilter,
+    /// The previous command sample and filter output, if any.
+    prev: Option<(f64, f64)>,
+    /// Running integral of the filtered torque, `int_0^t Ta`.
+    integral: f64,
+}
+
+impl LagStream {
+    /// A filter starting from rest.
+    pub fn new(filter: LagFilter) -> Self {
+        Self {
+            filter,
+            prev: None,
+            integral: 0.0,
+        }
+    }
+
+    /// Takes command sample `r_k`; returns the filtered torque `Ta_k` and the running integral
+    /// `int_0^(t_k) Ta dt` (the cumulative [`LagFilter::step_integrals`]).
+    pub fn push(&mut self, r: f64) -> (f64, f64) {
+        let f = &self.filter;
+        let y = match self.prev {
+            None if f.passthrough => r,
+            None => 0.0,
+            Some((r0, y0)) => {
+                let y = f.step(y0, r0, r);
+                let trapezoid = 0.5 * f.h * (r0 + r);
+                let d = if f.passthrough {
+                    trapezoid
+                } else {
+                    trapezoid - (y - y0) / f.rate
+                };
+                self.integral += d;
+                y
+            }
+        };
+        self.prev = Some((r, y));
+        (y, self.integral)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,6 +248,26 @@ mod tests {
         }
         let none = LagFilter::new(None, h);
         assert_eq!(none.step_integrals(&[1.0, 3.0], &[1.0, 3.0]), vec![2.0 * h]);
+    }
+
+    /// The stream is `apply` plus the running sum of `step_integrals`, bit for bit.
+    #[test]
+    fn stream_equals_the_whole_record_functions() {
+        for rate in [Some(5.0), Some(0.3), None] {
+            let f = LagFilter::new(rate, 1e-3);
+            let r: Vec<f64> = (0..500).map(|k| (k as f64 * 0.05).sin() + 0.2).collect();
+            let y = f.apply(&r);
+            let mut integral = vec![0.0];
+            for d in f.step_integrals(&r, &y) {
+                integral.push(integral.last().unwrap() + d);
+            }
+            let mut s = LagStream::new(f);
+            for k in 0..r.len() {
+                let (yk, ik) = s.push(r[k]);
+                assert_eq!(yk.to_bits(), y[k].to_bits(), "{rate:?} sample {k}");
+                assert_eq!(ik.to_bits(), integral[k].to_bits(), "{rate:?} integral {k}");
+            }
+        }
     }
 
     #[test]

@@ -10,9 +10,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::backend::Backend;
 use crate::error::Result;
-use crate::mmc::pipeline::{from_scenario, predictor_modes, CaseOutcome, CaseSpec, Study};
+use crate::mmc::pipeline::{
+    from_scenario, predictor_modes, CaseOutcome, CaseSpec, StageBackends, Study,
+};
 use crate::scenario::{Compensation, Scenario};
 
 /// One number of the reproduction: `reproduce.json` is a list of these.
@@ -129,7 +130,7 @@ fn load(dir: &Path, file: &str, opt: &Options) -> Result<(Study, CaseSpec, Scena
 
 fn run_planned(
     study: &Study,
-    backend: &dyn Backend,
+    backend: StageBackends<'_>,
     plan: Vec<Planned>,
     out: &mut Vec<(Planned, CaseOutcome)>,
 ) -> Result<()> {
@@ -147,7 +148,7 @@ fn run_planned(
 }
 
 /// Runs every study; returns the records.
-pub fn reproduce(dir: &Path, backend: &dyn Backend, opt: &Options) -> Result<Vec<Record>> {
+pub fn reproduce(dir: &Path, backend: StageBackends<'_>, opt: &Options) -> Result<Vec<Record>> {
     let mut done: Vec<(Planned, CaseOutcome)> = Vec::new();
     let ks: &[f64] = if opt.quick {
         &[2.0, 10.0]

@@ -19,10 +19,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::backend::Backend;
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
-use crate::mmc::pipeline::{CaseSpec, Study};
+use crate::mmc::pipeline::{CaseSpec, StageBackends, Study};
 use crate::scenario::Compensation;
 
 use super::definition::{build_group_study, fmt_num, CaseInstance, Kind, Plan};
@@ -166,21 +165,10 @@ pub fn header(plan: &Plan) -> Vec<String> {
     h
 }
 
-/// Host memory one case of `study` needs in a batch, bytes (an upper estimate): the predicted
-/// acceleration, command and applied torque histories, the jitter meters, per-case shapes.
+/// Host memory one case of `study` needs in a batch, bytes (an upper estimate): see
+/// [`Study::bytes_per_case`].
 pub fn bytes_per_case(study: &Study) -> u64 {
-    let steps = study.steps as u64 + 1;
-    let axes = study.n_axes() as u64;
-    let predicted = 6 * steps * axes * 8;
-    let ws: Vec<u64> = study
-        .windows
-        .iter()
-        .map(|w| crate::jitter::window_samples(*w, study.dt) as u64 + 1)
-        .collect();
-    let meters = axes * (8 * ws.iter().max().copied().unwrap_or(1) + 32 * ws.iter().sum::<u64>());
-    let m = &study.truth;
-    let shapes = ((m.inputs.len() + m.outputs.len() + 4) * m.n_modes()) as u64 * 8;
-    predicted + meters + shapes
+    study.bytes_per_case()
 }
 
 /// Half of `MemAvailable` (Linux), else 4 GiB.
@@ -197,19 +185,41 @@ fn default_memory() -> u64 {
         .unwrap_or(4 << 30)
 }
 
-/// Default cap on cases per batch: batches past this gain little throughput and make the
-/// progress and the chunks coarse.
-const DEFAULT_BATCH_CAP: usize = 64;
+/// Default cap on cases per batch: enough to fill any backend (16,384 cases of a 655-mode
+/// model fill an H100 many times over), small enough that a chunk file and a resume step stay
+/// a reasonable amount of work.
+pub const DEFAULT_BATCH_CAP: usize = 16_384;
 
-/// The batch size for a plan: the user's, or what fits the memory (twins included).
-pub fn batch_size(plan: &Plan, opts: &RunOptions) -> usize {
+/// The batch size for a plan: the user's, or as many cases as fit the memory (twins
+/// included) up to [`DEFAULT_BATCH_CAP`]. A requested batch that does not fit is an input
+/// error naming the largest that does.
+pub fn batch_size(plan: &Plan, opts: &RunOptions) -> Result<usize> {
     let per = bytes_per_case(&plan.base).max(1);
     let mem = opts.memory_bytes.unwrap_or_else(default_memory);
     // Each case may bring an uncompensated twin: two runs per case.
-    let fit = ((mem / (2 * per)) as usize).max(1);
+    let fit = (mem / (2 * per)) as usize;
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    if fit == 0 {
+        return Err(Error::input(
+            "--memory-gb",
+            format!(
+                "one case needs {:.3} GiB (with its uncompensated twin), more than the {:.3} GiB the batches may use",
+                gib(2 * per),
+                gib(mem)
+            ),
+        ));
+    }
     match opts.batch {
-        Some(b) => b.max(1),
-        None => fit.min(DEFAULT_BATCH_CAP),
+        Some(b) if b > fit => Err(Error::input(
+            "--batch",
+            format!(
+                "{b} cases need {:.2} GiB, more than the {:.2} GiB the batches may use (--memory-gb, default half the available memory): at most {fit} cases fit",
+                gib(2 * per * b as u64),
+                gib(mem)
+            ),
+        )),
+        Some(b) => Ok(b.max(1)),
+        None => Ok(fit.min(DEFAULT_BATCH_CAP)),
     }
 }
 
@@ -234,9 +244,8 @@ struct Cache {
     twins: HashMap<String, Jitter>,
 }
 
-fn p2p(o: &crate::mmc::pipeline::CaseOutcome) -> Jitter {
-    o.jitter
-        .iter()
+fn p2p(o: &[Vec<crate::jitter::WindowJitter>]) -> Jitter {
+    o.iter()
         .map(|ws| ws.iter().map(|w| w.peak_to_peak).collect())
         .collect()
 }
@@ -244,9 +253,10 @@ fn p2p(o: &crate::mmc::pipeline::CaseOutcome) -> Jitter {
 /// Runs `cases` (one batch) and returns their CSV rows.
 fn run_batch(
     plan: &Plan,
-    backend: &dyn Backend,
+    backend: StageBackends<'_>,
     cases: &[CaseInstance],
     cache: &mut Cache,
+    progress: &mut dyn FnMut(usize),
 ) -> Result<Vec<Vec<String>>> {
     let mut groups: BTreeMap<Vec<u64>, Vec<usize>> = BTreeMap::new();
     for (i, c) in cases.iter().enumerate() {
@@ -291,18 +301,20 @@ fn run_batch(
                 specs.push(cases[i].spec.clone());
             }
         }
-        let outcomes = study.run(backend, &specs, None).map_err(|e| match e {
-            Error::Input { place, what } => Error::Input {
-                place: format!(
-                    "{}: cases {}..={}: {place}",
-                    plan.path.display(),
-                    cases[members[0]].index,
-                    cases[*members.last().expect("member")].index
-                ),
-                what,
-            },
-            other => other,
-        })?;
+        let outcomes = study
+            .run_streaming(backend, &specs, None, progress)
+            .map_err(|e| match e {
+                Error::Input { place, what } => Error::Input {
+                    place: format!(
+                        "{}: cases {}..={}: {place}",
+                        plan.path.display(),
+                        cases[members[0]].index,
+                        cases[*members.last().expect("member")].index
+                    ),
+                    what,
+                },
+                other => other,
+            })?;
         for (k, key) in new_twins.into_iter().enumerate() {
             cache.twins.insert(key, p2p(&outcomes[k]));
         }
@@ -460,13 +472,53 @@ pub fn summary_spec(plan: &Plan) -> SummarySpec {
 }
 
 /// Runs (or resumes) a study into `opts.out`.
-pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Result<RunReport> {
+pub fn run_study(plan: &Plan, backend: StageBackends<'_>, opts: &RunOptions) -> Result<RunReport> {
     let dir = &opts.out;
     let range = opts.shard.range(plan.n_cases);
     let hdr = header(plan);
-    let info = backend.info();
-    let precision = format!("{:?}", info.precision).to_lowercase();
-    let meta = StudyMeta {
+    let meta = study_meta(plan, &backend, opts, &range);
+    open_run_dir(dir, &meta, plan, opts)?;
+    let pending = pending_cases(dir, &hdr, &range)?;
+    let batch = batch_size(plan, opts)?;
+    let total = range.end - range.start;
+    let todo: u64 = pending.iter().map(|r| r.end - r.start).sum();
+    let t0 = std::time::Instant::now();
+    run_pending(
+        plan,
+        backend,
+        opts,
+        &hdr,
+        &pending,
+        batch,
+        total - todo,
+        total,
+    )?;
+    let seconds = t0.elapsed().as_secs_f64();
+    // Assemble from the chunk files (the same path a resume or a merge takes).
+    let chunks = finished_chunks(dir, &hdr)?;
+    let mut rows = Vec::with_capacity(total as usize);
+    for (_, _, p) in &chunks {
+        rows.extend(read_csv(p)?.1);
+    }
+    let table = Table { header: hdr, rows };
+    write_outputs(dir, &meta.summary, &table, &opts.requirements)?;
+    Ok(RunReport {
+        cases: range,
+        computed: todo,
+        batch,
+        seconds,
+    })
+}
+
+/// `study.json` of this run.
+fn study_meta(
+    plan: &Plan,
+    backend: &StageBackends<'_>,
+    opts: &RunOptions,
+    range: &Range<u64>,
+) -> StudyMeta {
+    let info = backend.truth.info();
+    StudyMeta {
         format: FORMAT.into(),
         name: plan.name.clone(),
         study_file: plan.path.display().to_string(),
@@ -475,10 +527,15 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
         shard: opts.shard,
         cases: [range.start, range.end],
         backend: info.backend.clone(),
-        precision: precision.clone(),
+        precision: format!("{:?}", info.precision).to_lowercase(),
         summary: summary_spec(plan),
         definition: plan.canonical.clone(),
-    };
+    }
+}
+
+/// A fresh run directory (`study.json` first: a directory is either empty or a study), or the
+/// directory of an interrupted run of the same definition, shard, backend and precision.
+fn open_run_dir(dir: &Path, meta: &StudyMeta, plan: &Plan, opts: &RunOptions) -> Result<()> {
     let exists_nonempty = std::fs::read_dir(dir)
         .map(|mut d| d.next().is_some())
         .unwrap_or(false);
@@ -514,7 +571,7 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
                 ),
             ));
         }
-        if old.backend != info.backend || old.precision != precision {
+        if old.backend != meta.backend || old.precision != meta.precision {
             return Err(Error::input(
                 resume_place(),
                 format!(
@@ -524,17 +581,18 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
             ));
         }
     } else {
-        // study.json first: a directory is either empty (a fresh start) or a study.
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         write_atomic(
             &dir.join("study.json"),
-            serde_json::to_string_pretty(&meta)
-                .expect("json")
-                .as_bytes(),
+            serde_json::to_string_pretty(meta).expect("json").as_bytes(),
         )?;
     }
-    std::fs::create_dir_all(dir.join("chunks")).map_err(|e| Error::io(&dir.join("chunks"), e))?;
-    let done = finished_chunks(dir, &hdr)?;
+    std::fs::create_dir_all(dir.join("chunks")).map_err(|e| Error::io(&dir.join("chunks"), e))
+}
+
+/// The cases of `range` without a finished chunk, in runs of consecutive indices.
+fn pending_cases(dir: &Path, hdr: &[String], range: &Range<u64>) -> Result<Vec<Range<u64>>> {
+    let done = finished_chunks(dir, hdr)?;
     for (a, b, p) in &done {
         if *a < range.start || *b >= range.end {
             return Err(Error::input(
@@ -546,7 +604,6 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
             ));
         }
     }
-    // Pending cases in runs of consecutive indices.
     let mut pending: Vec<Range<u64>> = Vec::new();
     let mut at = range.start;
     for (a, b, _) in &done {
@@ -558,15 +615,24 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
     if at < range.end {
         pending.push(at..range.end);
     }
-    let batch = batch_size(plan, opts);
-    let total = range.end - range.start;
-    let todo: u64 = pending.iter().map(|r| r.end - r.start).sum();
-    let progress = if opts.progress && todo > 0 {
-        Some(crate::cli::progress::Progress::new(total, "cases"))
-    } else {
-        None
-    };
-    let mut finished = total - todo;
+    Ok(pending)
+}
+
+/// Computes the pending cases in batches of `batch`, one chunk file per batch, with progress
+/// (in cases, advancing within a batch as its record is stepped).
+#[allow(clippy::too_many_arguments)]
+fn run_pending(
+    plan: &Plan,
+    backend: StageBackends<'_>,
+    opts: &RunOptions,
+    hdr: &[String],
+    pending: &[Range<u64>],
+    batch: usize,
+    mut finished: u64,
+    total: u64,
+) -> Result<()> {
+    let progress = (opts.progress && finished < total)
+        .then(|| crate::cli::progress::Progress::new(total, "cases"));
     if let Some(p) = &progress {
         p.set(finished);
     }
@@ -574,15 +640,20 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
         studies: HashMap::new(),
         twins: HashMap::new(),
     };
-    let t0 = std::time::Instant::now();
     for r in pending {
         let mut s = r.start;
         while s < r.end {
             let e = (s + batch as u64).min(r.end);
             let cases = (s..e).map(|i| plan.case(i)).collect::<Result<Vec<_>>>()?;
-            let rows = run_batch(plan, backend, &cases, &mut cache)?;
-            let path = dir.join("chunks").join(chunk_name(s, e - 1));
-            write_atomic(&path, &csv_text(&hdr, &rows)?)?;
+            let steps = plan.base.steps.max(1) as u64;
+            let mut tick = |done: usize| {
+                if let Some(p) = &progress {
+                    p.set(finished + (e - s) * (done as u64).min(steps) / steps);
+                }
+            };
+            let rows = run_batch(plan, backend, &cases, &mut cache, &mut tick)?;
+            let path = opts.out.join("chunks").join(chunk_name(s, e - 1));
+            write_atomic(&path, &csv_text(hdr, &rows)?)?;
             finished += e - s;
             if let Some(p) = &progress {
                 p.set(finished);
@@ -593,21 +664,7 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
     if let Some(p) = &progress {
         p.finish();
     }
-    let seconds = t0.elapsed().as_secs_f64();
-    // Assemble from the chunk files (the same path a resume or a merge takes).
-    let chunks = finished_chunks(dir, &hdr)?;
-    let mut rows = Vec::with_capacity(total as usize);
-    for (_, _, p) in &chunks {
-        rows.extend(read_csv(p)?.1);
-    }
-    let table = Table { header: hdr, rows };
-    write_outputs(dir, &meta.summary, &table, &opts.requirements)?;
-    Ok(RunReport {
-        cases: range,
-        computed: todo,
-        batch,
-        seconds,
-    })
+    Ok(())
 }
 
 /// `mmcsim merge`: combines shard directories into `out`, exactly the unsharded result.

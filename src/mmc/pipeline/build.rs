@@ -1,0 +1,245 @@
+//! Building a [`Study`] and its scenario case from a scenario file, in named steps: the
+//! model, the rows, the mirror inertias, the gimbal and locked modes, the record, the
+//! disturbances, the ACS and the case.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::acs::AcsDesign;
+use crate::error::{Error, Result};
+use crate::io::model_files::LoadedModel;
+use crate::model::ModalModel;
+use crate::scenario::{Compensation, Scenario};
+
+use super::rows::{Needs, Rows};
+use super::{predictor_modes, CaseSpec, Study};
+
+/// Streaming chunk without an ACS, s: long enough to amortise the per-chunk work, short
+/// enough to keep the chunk buffers small.
+const CHUNK_WITHOUT_ACS_S: f64 = 0.1;
+
+/// Builds the study and the scenario's own case from a scenario file.
+pub fn from_scenario(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
+    let place = path.display().to_string();
+    let loaded = crate::io::model_files::load_model(&sc.model_path(path))?;
+    let needs = Needs {
+        acs: sc.acs.enabled,
+        compensation: sc.mmc.compensation,
+    };
+    let truth = &loaded.model;
+    let rows = Rows::resolve(truth, &sc.bindings, needs, &place)?;
+    let compensated = needs.compensation != Compensation::None;
+    let mirror_inertia = if compensated {
+        mirror_inertias(&loaded, sc, &place)?
+    } else {
+        Vec::new()
+    };
+    let gimbal_mode = if compensated {
+        gimbal_modes(truth, &rows, sc, &place)?
+    } else {
+        Vec::new()
+    };
+    let locked = locked_modes(&loaded, &rows, &gimbal_mode);
+    let settle_steps = ((sc.settle / sc.dt) * (1.0 + 1e-12)).floor() as usize;
+    let steps = ((sc.duration / sc.dt) * (1.0 + 1e-12)).floor() as usize + settle_steps;
+    let disturbances = sampled_disturbances(truth, sc, path, steps, &place)?;
+    let (acs, control_steps) = if sc.acs.enabled {
+        let acs = acs_design(truth, sc, &place)?;
+        (Some(acs), sc.acs.steps_per_sample(sc.dt, &place)?)
+    } else {
+        (
+            None,
+            ((CHUNK_WITHOUT_ACS_S / sc.dt).round() as usize).max(1),
+        )
+    };
+    let case = scenario_case(truth, sc, &place)?;
+    let name = if sc.name.is_empty() {
+        place.clone()
+    } else {
+        sc.name.clone()
+    };
+    let study = Study {
+        name,
+        truth: loaded.model,
+        dt: sc.dt,
+        steps,
+        settle_steps,
+        windows: sc.windows.clone(),
+        disturbances,
+        acs,
+        control_steps,
+        rows,
+        mirror_inertia,
+        gimbal_mode,
+        locked,
+    };
+    Ok((study, case))
+}
+
+/// Baseline mirror inertias from the model metadata, kg m^2 per axis.
+fn mirror_inertias(loaded: &LoadedModel, sc: &Scenario, place: &str) -> Result<Vec<f64>> {
+    let field = || format!("{place}: bindings.mirror_inertia_keys");
+    if sc.bindings.mirror_inertia_keys.len() != sc.bindings.los.len() {
+        return Err(Error::input(
+            field(),
+            format!(
+                "has {} keys for {} line-of-sight axes",
+                sc.bindings.mirror_inertia_keys.len(),
+                sc.bindings.los.len()
+            ),
+        ));
+    }
+    sc.bindings
+        .mirror_inertia_keys
+        .iter()
+        .map(|key| {
+            let v = loaded
+                .metadata
+                .get(key)
+                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+                .ok_or_else(|| {
+                    Error::input(
+                        field(),
+                        format!("the model's metadata has no number `{key}` (the baseline mirror inertia, kg m^2)"),
+                    )
+                })?;
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::input(field(), format!("`{key}` = {v} must be > 0")));
+            }
+            Ok(v)
+        })
+        .collect()
+}
+
+/// The gimbal mode of each axis: the omega = 0 mode that turns its gimbal angle most.
+fn gimbal_modes(truth: &ModalModel, rows: &Rows, sc: &Scenario, place: &str) -> Result<Vec<usize>> {
+    (0..rows.n_axes())
+        .map(|a| {
+            let r = rows.gimbal_angle[a];
+            (0..truth.n_modes())
+                .filter(|&i| truth.omega[i] == 0.0 && truth.phi_out[(r, i)] != 0.0)
+                .max_by(|&x, &y| {
+                    truth.phi_out[(r, x)]
+                        .abs()
+                        .total_cmp(&truth.phi_out[(r, y)].abs())
+                })
+                .ok_or_else(|| {
+                    Error::input(
+                        format!("{place}: bindings.gimbal_angle"),
+                        format!(
+                            "no omega = 0 mode moves `{}`: the model has no gimbal mode for it",
+                            sc.bindings.gimbal_angle[a]
+                        ),
+                    )
+                })
+        })
+        .collect()
+}
+
+/// The modes locked in the predictor: gimbal modes, i.e. omega = 0 modes that do not move the
+/// spacecraft (zero at every gyro) nor anything the pipeline reads, the metadata's
+/// `gimbal_modes` list (1-based) where the model gives one, and each axis's gimbal mode.
+fn locked_modes(loaded: &LoadedModel, rows: &Rows, gimbal_mode: &[usize]) -> Vec<usize> {
+    let truth = &loaded.model;
+    let gyro: &[usize] = rows.gyro.as_ref().map_or(&[], |g| g.as_slice());
+    let mut locked: Vec<usize> = (0..truth.n_modes())
+        .filter(|&i| truth.omega[i] == 0.0 && gyro.iter().all(|&g| truth.phi_out[(g, i)] == 0.0))
+        .filter(|&i| {
+            // keep rigid translations (zero at rotational gyros too) only if they move nothing we use
+            gimbal_mode.contains(&i) || rows.base.iter().all(|&b| truth.phi_out[(b, i)] == 0.0)
+        })
+        .collect();
+    if let Some(list) = loaded
+        .metadata
+        .get("gimbal_modes")
+        .and_then(|v| v.as_array())
+    {
+        for i in list.iter().filter_map(|v| v.as_integer()) {
+            if i >= 1 && (i as usize) <= truth.n_modes() && !locked.contains(&(i as usize - 1)) {
+                locked.push(i as usize - 1);
+            }
+        }
+    }
+    for g in gimbal_mode {
+        if !locked.contains(g) {
+            locked.push(*g);
+        }
+    }
+    locked.sort_unstable();
+    locked
+}
+
+/// Step-averaged samples of every disturbance, summed per input row, `[steps + 1]` each.
+fn sampled_disturbances(
+    truth: &ModalModel,
+    sc: &Scenario,
+    path: &Path,
+    steps: usize,
+    place: &str,
+) -> Result<Vec<(usize, Vec<f64>)>> {
+    let mut disturbances: Vec<(usize, Vec<f64>)> = Vec::new();
+    let base_dir = path.parent().unwrap_or(Path::new("."));
+    for (i, d) in sc.disturbances.iter().enumerate() {
+        let field = format!("{place}: disturbances[{i}]");
+        let row = truth.input_index(&d.input).ok_or_else(|| {
+            Error::input(
+                format!("{field}.input"),
+                format!(
+                    "`{}` is not an input DOF of model `{}`",
+                    d.input, truth.name
+                ),
+            )
+        })?;
+        let dist = d.profile.build(base_dir, &format!("{field}.profile"))?;
+        let samples = crate::disturbance::sample_step_average(dist.as_ref(), sc.dt, steps + 1);
+        match disturbances.iter_mut().find(|(r, _)| *r == row) {
+            Some((_, s)) => s.iter_mut().zip(&samples).for_each(|(a, b)| *a += b),
+            None => disturbances.push((row, samples)),
+        }
+    }
+    Ok(disturbances)
+}
+
+/// The ACS design on the model's rigid-body plant, refused if the closed loop with the
+/// flexible modes is unstable.
+fn acs_design(truth: &ModalModel, sc: &Scenario, place: &str) -> Result<AcsDesign> {
+    let b = &sc.bindings;
+    let plant = crate::acs::AcsPlant::from_model(
+        truth,
+        [&b.gyro[0], &b.gyro[1], &b.gyro[2]],
+        [&b.wheel[0], &b.wheel[1], &b.wheel[2]],
+        5.0,
+        place,
+    )?;
+    let acs = AcsDesign::new(&sc.acs, Some(plant.inertia), place)?;
+    acs.require_stable(&plant.flex, place)?;
+    Ok(acs)
+}
+
+/// The scenario's own case from its `[mmc]` table.
+fn scenario_case(truth: &ModalModel, sc: &Scenario, place: &str) -> Result<CaseSpec> {
+    let m = &sc.mmc;
+    let (pmodes, factors) = match m.compensation {
+        Compensation::Mmc => predictor_modes(
+            truth,
+            &m.predictor_modes,
+            &m.predictor_frequency_errors,
+            place,
+        )?,
+        _ => (Vec::new(), BTreeMap::new()),
+    };
+    Ok(CaseSpec {
+        compensation: m.compensation,
+        predictor_modes: pmodes,
+        predictor_frequency_factor: factors,
+        predictor_damping: m.predictor_damping,
+        truth_damping: m.truth_damping,
+        lag_rate: if m.lag { Some(m.lag_rate) } else { None },
+        inertia_factor: m.inertia_factor,
+        assumed_inertia_factor: m.assumed_inertia_factor.unwrap_or(m.inertia_factor),
+        feedback_rate_hz: m.feedback_rate_hz,
+        truth_frequency_factor: BTreeMap::new(),
+        truth_mode_damping: BTreeMap::new(),
+        predictor_mode_damping: BTreeMap::new(),
+    })
+}
