@@ -1,0 +1,229 @@
+//! The streaming MMC pipeline on models beyond the EOS defaults: the ACS turned off
+//! (`[acs] enabled = false`) for a flexible-only model, and a model whose gyro and wheel DOFs
+//! carry other names, bound through `[bindings]`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use mmcsim::backend::cpu::CpuBackend;
+use mmcsim::backend::{Backend, BatchSpec, Quantity, Shapes};
+use mmcsim::discretize::Hold;
+use mmcsim::io::model_files::{load_model, save_model};
+use mmcsim::jitter::JitterMeter;
+use mmcsim::mmc::pipeline::{from_scenario, CaseSpec};
+use mmcsim::model::{row_major, ModalModel};
+use mmcsim::scenario::Scenario;
+use mmcsim::ARCSEC_PER_RAD;
+
+fn eos_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/eos-a1")
+}
+
+/// The EOS model without its six rigid-body modes (modes 1-6: docs/eos-a1-model.md; 7-17 are
+/// the gimbal modes), every gimbal and flexible mode kept: a model with no rigid-body attitude
+/// to control.
+fn flexible_only(dir: &Path) -> PathBuf {
+    let loaded = load_model(&eos_dir().join("model")).unwrap();
+    let m = &loaded.model;
+    assert!((0..17).all(|i| m.omega[i] == 0.0) && m.omega[17] > 0.0);
+    let keep: Vec<usize> = (6..m.n_modes()).collect();
+    assert_eq!(
+        keep.len(),
+        m.n_modes() - 6,
+        "the EOS model has six rigid-body modes"
+    );
+    let sub = m.subset(&keep);
+    // The metadata's 1-based gimbal mode list, renumbered for the subset.
+    let mut meta = loaded.metadata.clone();
+    if let Some(list) = meta.get("gimbal_modes").and_then(|v| v.as_array()).cloned() {
+        let renumbered: Vec<toml::Value> = list
+            .iter()
+            .filter_map(|v| v.as_integer())
+            .filter_map(|i| keep.iter().position(|&k| k + 1 == i as usize))
+            .map(|p| toml::Value::Integer(p as i64 + 1))
+            .collect();
+        meta.insert("gimbal_modes".into(), toml::Value::Array(renumbered));
+    }
+    let out = dir.join("flex_model");
+    save_model(&sub, &meta, &out).unwrap();
+    out
+}
+
+/// A scenario file in `dir`: MODIS-T on `model`, 60 s, with `extra` TOML appended.
+fn scenario_file(dir: &Path, model: &Path, extra: &str) -> PathBuf {
+    let text = format!(
+        "name = \"test\"\nmodel = \"{}\"\ndt = 0.002\nduration = 60.0\nwindows = [1.0, 9.0]\n\n\
+         [[disturbances]]\ninput = \"modis_t_roll_torque\"\n\
+         profile = {{ type = \"modis_t\", inertia_kg_m2 = 1.648659, accel_s = 0.5 }}\n\n{extra}",
+        model.display()
+    );
+    let p = dir.join("scenario.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Peak-to-peak LOS jitter of an open-loop run of `model` driven by `samples` at `row`, by the
+/// plain driver (no pipeline): what the pipeline must give without an ACS and uncompensated.
+fn open_loop_jitter(
+    model: &ModalModel,
+    samples: &[f64],
+    row: usize,
+    los: &[usize],
+    dt: f64,
+    windows: &[f64],
+) -> Vec<Vec<f64>> {
+    let n = model.n_modes();
+    let n_in = model.inputs.len();
+    let po = row_major(&model.phi_out);
+    let spec = BatchSpec {
+        dt,
+        hold: Hold::FirstOrder,
+        n_cases: 1,
+        n_modes: n,
+        n_inputs: n_in,
+        omega: model.omega.clone(),
+        zeta: model.zeta.clone(),
+        phi_in: Shapes::Shared(row_major(&model.phi_in)),
+        phi_out: Shapes::Shared(
+            los.iter()
+                .flat_map(|&r| po[r * n..(r + 1) * n].to_vec())
+                .collect(),
+        ),
+        quantities: vec![Quantity::Displacement; los.len()],
+    };
+    let mut batch = CpuBackend::new().create_batch(&spec).unwrap();
+    let mut meters: Vec<JitterMeter> = los
+        .iter()
+        .map(|_| JitterMeter::new(dt, windows).unwrap())
+        .collect();
+    for m in meters.iter_mut() {
+        m.push(0.0);
+    }
+    let steps = samples.len() - 1;
+    mmcsim::sim::run_open_loop(
+        batch.as_mut(),
+        steps,
+        100,
+        |s0, k, buf| {
+            buf.fill(0.0);
+            for s in 0..=k {
+                buf[s * n_in + row] = samples[s0 + s];
+            }
+        },
+        &mut |_s0: usize, k: usize, o: &[f64]| {
+            for s in 0..k {
+                for (a, m) in meters.iter_mut().enumerate() {
+                    m.push(o[s * los.len() + a]);
+                }
+            }
+            Ok(())
+        },
+        |_| {},
+    )
+    .unwrap();
+    meters
+        .iter()
+        .map(|m| {
+            m.finish()
+                .iter()
+                .map(|w| w.peak_to_peak * ARCSEC_PER_RAD)
+                .collect()
+        })
+        .collect()
+}
+
+/// Without an ACS the uncompensated pipeline is the open-loop response, bit for bit; MMC on the
+/// same flexible-only model (predictor: the gimbals and the 0.208 Hz array mode) still works.
+#[test]
+fn acs_off_flexible_model_runs_open_loop_and_mmc() {
+    let d = tempfile::tempdir().unwrap();
+    let model = flexible_only(d.path());
+    let sc_path = scenario_file(
+        d.path(),
+        &model,
+        "[acs]\nenabled = false\n\n[mmc]\ncompensation = \"mmc\"\npredictor_modes = \"<=0.21hz\"\nlag_rate = 5.0\n",
+    );
+    let sc = Scenario::read(&sc_path).unwrap();
+    let (study, case) = from_scenario(&sc, &sc_path).unwrap();
+    assert!(study.acs.is_none() && study.rows.gyro.is_none() && study.rows.wheel.is_none());
+    let backend = CpuBackend::new();
+    let out = study
+        .run(&backend, &[CaseSpec::uncompensated(), case], None)
+        .unwrap();
+    let (row, samples) = &study.disturbances[0];
+    let want = open_loop_jitter(
+        &study.truth,
+        samples,
+        *row,
+        &study.rows.los,
+        study.dt,
+        &study.windows,
+    );
+    for (a, w) in want.iter().enumerate() {
+        for (k, &x) in w.iter().enumerate() {
+            assert_eq!(out[0].jitter[a][k].peak_to_peak, x, "axis {a} window {k}");
+        }
+    }
+    // The array mode dominates the roll response; predicting it removes most of the jitter
+    // (lag and reaction torques leave the rest: well under half at 1 s).
+    let (unc, comp) = (
+        out[0].jitter[0][0].peak_to_peak,
+        out[1].jitter[0][0].peak_to_peak,
+    );
+    assert!(unc > 0.01, "the disturbance must move the LOS: {unc}");
+    assert!(
+        comp < 0.5 * unc,
+        "MMC without ACS: {comp} vs uncompensated {unc}"
+    );
+}
+
+/// A model whose gyro and wheel DOFs carry other names runs once they are bound, with the
+/// results of the original names bit for bit; an unbound name is an input error naming the field.
+#[test]
+fn renamed_gyro_and_wheel_dofs_bind_through_bindings() {
+    let d = tempfile::tempdir().unwrap();
+    let loaded = load_model(&eos_dir().join("model")).unwrap();
+    let mut m = loaded.model.clone();
+    let rename: BTreeMap<&str, &str> = [
+        ("navbase_roll", "imu_x"),
+        ("navbase_pitch", "imu_y"),
+        ("navbase_yaw", "imu_z"),
+        ("rw_torque_roll", "wheels_tx"),
+        ("rw_torque_pitch", "wheels_ty"),
+        ("rw_torque_yaw", "wheels_tz"),
+    ]
+    .into_iter()
+    .collect();
+    for dof in m.outputs.iter_mut().chain(m.inputs.iter_mut()) {
+        if let Some(new) = rename.get(dof.name.as_str()) {
+            dof.name = new.to_string();
+        }
+    }
+    let renamed = d.path().join("renamed");
+    save_model(&m, &loaded.metadata, &renamed).unwrap();
+    let mmc = "[mmc]\ncompensation = \"mmc\"\npredictor_modes = \"rigid+22\"\nlag_rate = 5.0\n";
+    let original = scenario_file(d.path(), &eos_dir().join("model"), mmc);
+    let (study, case) = from_scenario(&Scenario::read(&original).unwrap(), &original).unwrap();
+    let want = study.run(&CpuBackend::new(), &[case], None).unwrap();
+    let bound = scenario_file(
+        d.path(),
+        &renamed,
+        &format!(
+            "{mmc}\n[bindings]\ngyro = [\"imu_x\", \"imu_y\", \"imu_z\"]\nwheel = [\"wheels_tx\", \"wheels_ty\", \"wheels_tz\"]\nfeedback_sensor = [\"imu_x\", \"imu_z\"]\n"
+        ),
+    );
+    let (study, case) = from_scenario(&Scenario::read(&bound).unwrap(), &bound).unwrap();
+    let got = study.run(&CpuBackend::new(), &[case], None).unwrap();
+    assert_eq!(got[0].jitter, want[0].jitter);
+    // Left at the EOS names, the gyro binding does not resolve.
+    let unbound = scenario_file(d.path(), &renamed, mmc);
+    let e = from_scenario(&Scenario::read(&unbound).unwrap(), &unbound)
+        .err()
+        .expect("must fail");
+    assert_eq!(e.exit_code(), 2);
+    assert!(
+        e.to_string().contains("bindings.gyro") && e.to_string().contains("navbase_roll"),
+        "{e}"
+    );
+    assert!(study.rows.gyro.is_some());
+}
