@@ -11,7 +11,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mmcsim::backend::gpu::GpuBackend;
 use mmcsim::backend::{Backend, Precision};
-use mmcsim::cli::bench::{eos_like_spec, CONTROL_STEPS, N_INPUTS, N_OUTPUTS};
+use mmcsim::fixtures::{eos_like_spec, EOS_CONTROL_STEPS, EOS_INPUTS, EOS_OUTPUTS};
 
 const MODES: usize = 655;
 
@@ -27,11 +27,11 @@ fn gpu(c: &mut Criterion) {
         let device = backend.info().device;
         let spec = eos_like_spec(cases, MODES);
         let mut batch = backend.create_batch(&spec).expect("batch");
-        let k = CONTROL_STEPS;
-        let inputs: Vec<f64> = (0..cases * (k + 1) * N_INPUTS)
+        let k = EOS_CONTROL_STEPS;
+        let inputs: Vec<f64> = (0..cases * (k + 1) * EOS_INPUTS)
             .map(|i| 1e-2 * ((i as f64) * 0.37).sin())
             .collect();
-        let mut out = vec![0.0; cases * k * N_OUTPUTS];
+        let mut out = vec![0.0; cases * k * EOS_OUTPUTS];
         let mut g = c.benchmark_group(format!("gpu {precision} on {device}"));
         g.throughput(Throughput::Elements((cases * MODES * k) as u64));
         g.sample_size(10);

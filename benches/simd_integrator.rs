@@ -1,4 +1,4 @@
-//! Throughput of the `cpu-simd` backend (and the CPU reference) in case-mode-steps
+//! Throughput of the fast CPU backend (`--backend cpu`, `cpu-simd`; and the reference) in case-mode-steps
 //! per second, for B = 64 cases x 655 modes x 8 inputs x 5 outputs.
 //!
 //! `cargo bench --bench simd_integrator [-- quick]`. Prints the wall-clock rate
@@ -8,10 +8,9 @@
 
 use std::time::Instant;
 
-use mmcsim::backend::cpu::CpuBackend;
-use mmcsim::backend::simd::{Isa, SimdBackend};
-use mmcsim::backend::{Backend, BatchSpec, Precision, Quantity, Shapes};
-use mmcsim::discretize::Hold;
+use mmcsim::backend::simd::{CpuBackend, Isa};
+use mmcsim::backend::{Backend, BatchSpec, Precision, Quantity, ReferenceBackend};
+use mmcsim::fixtures::{self, ModeMix, RandomBatch};
 
 const B: usize = 64;
 const N: usize = 655;
@@ -28,47 +27,22 @@ fn cpu_ns() -> u64 {
         .sum()
 }
 
+/// Frequencies 0 (six rigid modes) to ~1 kHz, light damping, random shapes.
 fn spec() -> BatchSpec {
-    // Deterministic pseudo-random model: frequencies 0 (six rigid modes) to ~1 kHz.
-    let mut x = 0x2545_F491_4F6C_DD1Du64;
-    let mut r = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let (mut omega, mut zeta) = (Vec::new(), Vec::new());
-    for _ in 0..B {
-        for i in 0..N {
-            omega.push(if i < 6 {
-                0.0
-            } else {
-                2.0 * std::f64::consts::PI * 1000.0 * r()
-            });
-            zeta.push(if i < 6 { 0.0 } else { 0.001 + 0.02 * r() });
-        }
-    }
-    let phi_in = Shapes::Shared((0..M * N).map(|_| 2.0 * r() - 1.0).collect());
-    let phi_out = Shapes::Shared((0..P * N).map(|_| 2.0 * r() - 1.0).collect());
-    let q = [
-        Quantity::Displacement,
-        Quantity::Displacement,
-        Quantity::Displacement,
-        Quantity::Velocity,
-        Quantity::Acceleration,
-    ];
-    BatchSpec {
-        dt: 1e-3,
-        hold: Hold::FirstOrder,
-        n_cases: B,
-        n_modes: N,
-        n_inputs: M,
-        omega,
-        zeta,
-        phi_in,
-        phi_out,
-        quantities: q.to_vec(),
-    }
+    RandomBatch::new(B, N, M, P)
+        .mix(ModeMix::Structural {
+            rigid: 6,
+            hz: (1.0, 1000.0),
+            zeta: (0.001, 0.021),
+        })
+        .quantities(&[
+            Quantity::Displacement,
+            Quantity::Displacement,
+            Quantity::Displacement,
+            Quantity::Velocity,
+            Quantity::Acceleration,
+        ])
+        .spec(&mut fixtures::stream(0x2545_F491_4F6C_DD1D))
 }
 
 /// Advances `reps` chunks of `k` steps; prints and returns the wall rate.
@@ -105,7 +79,7 @@ fn main() {
     println!("load average: {}", load.trim());
     for precision in [Precision::F64, Precision::F32] {
         for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
-            let Ok(backend) = SimdBackend::with_isa(precision, None, isa) else {
+            let Ok(backend) = CpuBackend::with_isa(precision, None, isa) else {
                 continue;
             };
             measure(
@@ -116,7 +90,7 @@ fn main() {
                 reps,
             );
         }
-        let one = SimdBackend::new(precision, Some(1));
+        let one = CpuBackend::new(precision, Some(1));
         measure(
             &format!("cpu-simd {precision} {}", one.isa()),
             &one,
@@ -127,7 +101,7 @@ fn main() {
     }
     measure(
         "cpu reference f64",
-        &CpuBackend::new(),
+        &ReferenceBackend::new(),
         &spec,
         if quick { 20 } else { 100 },
         1,

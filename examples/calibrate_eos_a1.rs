@@ -85,7 +85,7 @@ fn spec(name: &str, inertia: f64, knob: &str, value: f64) -> DisturbanceSpec {
 
 fn main() {
     let tmp = tempfile::tempdir().expect("tmp");
-    let backend = mmcsim::backend::simd::SimdBackend::new(mmcsim::backend::Precision::F64, None);
+    let backend = mmcsim::backend::simd::CpuBackend::new(mmcsim::backend::Precision::F64, None);
     let p = EosA1Params::default();
     // (disturbance, starting inertia, report row, second knob, its grid, settling time)
     #[allow(clippy::type_complexity)]

@@ -1,6 +1,6 @@
 // One chunk of steps of the diagonal modal equations of many cases.
 //
-// GPU twin of src/backend/cpu/modal_step.rs, loop for loop.
+// GPU twin of src/backend/reference/modal_step.rs, loop for loop.
 //
 // * One workgroup per case (workgroup id x + y * num_workgroups.x), WG
 //   invocations; invocation `lid` owns modes lid, lid + WG, ... (MPI of them)
@@ -32,9 +32,23 @@ const MPI: u32 = 1u;     // modes per invocation, ceil(n_modes / WG)
 const ROWS: u32 = 1u;    // output rows reduced per pass
 const SLOTS: u32 = 64u;  // partial sums per row: WG (tree) or the most subgroups per workgroup
 
-// Reals per (case, mode) in `coef`: E (row-major), G0, G1, 2 zeta omega, omega^2.
+// Reals per (case, mode) in `coef`, and where each sits: E = F - I (row-major), G0, G1,
+// 2 zeta omega, omega^2. The host's definition is src/backend/coef.rs; its tests check
+// these constants against it (src/backend/gpu/contract.rs).
 const NCOEF: u32 = 10u;
+const C_E11: u32 = 0u;
+const C_E12: u32 = 1u;
+const C_E21: u32 = 2u;
+const C_E22: u32 = 3u;
+const C_G0Q: u32 = 4u;
+const C_G0V: u32 = 5u;
+const C_G1Q: u32 = 6u;
+const C_G1V: u32 = 7u;
+const C_TWO_ZETA_OMEGA: u32 = 8u;
+const C_OMEGA_SQ: u32 = 9u;
 
+// The uniform block and the bindings below are src/backend/gpu/contract.rs on the host
+// (`params!`, `bindings!`), whose tests reflect this file and fail where the two differ.
 struct Params {
     n_cases: u32,        // cases in this dispatch
     n_modes: u32,
@@ -116,11 +130,11 @@ fn main(
                 let f1 = modal_force(c, i, k + 1u);
                 // Exact update in increment form: x += E x + G0 f0 + G1 f1.
                 let b = (c * n + i) * NCOEF;
-                let dq = coef[b] * q[j] + coef[b + 1u] * v[j] + coef[b + 4u] * f0[j] + coef[b + 6u] * f1;
-                let dv = coef[b + 2u] * q[j] + coef[b + 3u] * v[j] + coef[b + 5u] * f0[j] + coef[b + 7u] * f1;
+                let dq = coef[b + C_E11] * q[j] + coef[b + C_E12] * v[j] + coef[b + C_G0Q] * f0[j] + coef[b + C_G1Q] * f1;
+                let dv = coef[b + C_E21] * q[j] + coef[b + C_E22] * v[j] + coef[b + C_G0V] * f0[j] + coef[b + C_G1V] * f1;
                 q[j] = q[j] + dq;
                 v[j] = v[j] + dv;
-                a[j] = f1 - coef[b + 8u] * v[j] - coef[b + 9u] * q[j];
+                a[j] = f1 - coef[b + C_TWO_ZETA_OMEGA] * v[j] - coef[b + C_OMEGA_SQ] * q[j];
                 f0[j] = f1;
             }
         }

@@ -5,11 +5,19 @@
 //!
 //! * [`model`]: modal models (frequencies, damping, mass-normalised shapes at named DOFs).
 //! * [`discretize`]: the exact per-mode step (first- and zero-order hold), stable for slow modes.
-//! * [`backend`]: the batch integrator interface, with the CPU reference in [`backend::cpu`].
+//! * [`backend`]: the batch integrator interface and its backends: the plain reference
+//!   ([`backend::ReferenceBackend`], `--backend reference`), the fast SIMD CPU backend
+//!   ([`backend::CpuBackend`], `--backend cpu`) and wgpu/WGSL ([`backend::gpu::GpuBackend`]).
+//! * [`acs`]: the attitude control system (PIID law behind a structural filter, sampled).
+//! * [`disturbance`]: disturbance torque generators and their combinators.
 //! * [`jitter`]: sliding-window peak-to-peak jitter and windowed RMS, streaming.
 //! * [`sim`]: drivers that run a batch over an input record and stream outputs to sinks.
 //! * [`mmc`]: the Mirror Motion Compensation pipeline.
-//! * [`io`]: model files, input CSVs, outputs.
+//! * [`scenario`]: scenario files (one MMC study case, or the base of a sweep).
+//! * [`study`]: sweeps and Monte Carlo studies, seeded sampling, summaries.
+//! * [`io`]: model files, NASTRAN import, input CSVs, outputs.
+//! * [`fixtures`]: deterministic test and benchmark models (the `mmcsim bench` workload).
+//! * [`error`]: the error type; [`cli`]: the command line (nothing else imports from it).
 
 pub mod acs;
 pub mod backend;
@@ -17,6 +25,7 @@ pub mod cli;
 pub mod discretize;
 pub mod disturbance;
 pub mod error;
+pub mod fixtures;
 pub mod io;
 pub mod jitter;
 pub mod mmc;

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use mmcsim::backend::simd::SimdBackend;
+use mmcsim::backend::simd::CpuBackend;
 use mmcsim::backend::Precision;
 use mmcsim::disturbance::sample_step_average;
 use mmcsim::mmc::pipeline::{from_scenario, CaseSpec};
@@ -72,7 +72,7 @@ fn uncompensated_1s_and_1000s_within_ten_percent_of_the_report() {
         ("amsu.toml", [0.1928, 0.2354, 0.2512, 0.2512]),
         ("mls.toml", [1.367, 1.588, 1.731, 1.731]),
     ];
-    let backend = SimdBackend::new(Precision::F64, None);
+    let backend = CpuBackend::new(Precision::F64, None);
     let mut failures = Vec::new();
     for (file, report) in rows {
         let (sc, path) = scenario(file);
@@ -104,7 +104,7 @@ fn acs_removes_the_rigid_body_modis_t_response_by_600_s() {
     let (mut sc, path) = scenario("modis_t.toml");
     sc.mmc.compensation = mmcsim::scenario::Compensation::None;
     let (study, _) = from_scenario(&sc, &path).unwrap();
-    let backend = SimdBackend::new(Precision::F64, None);
+    let backend = CpuBackend::new(Precision::F64, None);
     let out = study
         .run(&backend, &[CaseSpec::uncompensated()], Some(50))
         .unwrap();

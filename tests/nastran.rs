@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use mmcsim::backend::cpu::CpuBackend;
+use mmcsim::backend::reference::ReferenceBackend;
 use mmcsim::backend::{Backend, BatchSpec, Quantity, Shapes};
 use mmcsim::discretize::Hold;
 use mmcsim::io::model_files::load_model;
@@ -387,7 +387,7 @@ fn jitter_run_on_the_imported_bah_model() {
         phi_out: Shapes::Shared(out_row(&m, "tip_twist")),
         quantities: vec![Quantity::Displacement],
     };
-    let mut batch = CpuBackend::new().create_batch(&spec).unwrap();
+    let mut batch = ReferenceBackend::new().create_batch(&spec).unwrap();
     let u: Vec<f64> = (0..=steps)
         .map(|k| torque * (big_w * k as f64 * dt).sin())
         .collect();

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use mmcsim::acs::AcsBank;
-use mmcsim::backend::cpu::CpuBackend;
+use mmcsim::backend::reference::ReferenceBackend;
 use mmcsim::discretize::{discretize, Hold};
 use mmcsim::io::arrays::{read_npz_array, Array};
 use mmcsim::io::model_files::load_model;
@@ -512,7 +512,9 @@ truth_damping = 0.004"#,
 
     // The pipeline's run of the same case.
     let (study, case) = from_scenario(&Scenario::read(&sc).unwrap(), &sc).unwrap();
-    let outcome = study.run(&CpuBackend::new(), &[case], Some(1)).unwrap();
+    let outcome = study
+        .run(&ReferenceBackend::new(), &[case], Some(1))
+        .unwrap();
     let h = outcome[0].history.as_ref().unwrap();
     let channels: BTreeMap<&str, &Vec<f64>> =
         h.channels.iter().map(|c| (c.0.as_str(), &c.2)).collect();
@@ -747,7 +749,9 @@ assumed_inertia_factor = 1.5"#,
     );
 
     let (study, case) = from_scenario(&Scenario::read(&sc).unwrap(), &sc).unwrap();
-    let outcome = study.run(&CpuBackend::new(), &[case], Some(1)).unwrap();
+    let outcome = study
+        .run(&ReferenceBackend::new(), &[case], Some(1))
+        .unwrap();
     let h = outcome[0].history.as_ref().unwrap();
     let channels: BTreeMap<&str, &Vec<f64>> =
         h.channels.iter().map(|c| (c.0.as_str(), &c.2)).collect();

@@ -15,8 +15,8 @@ use common::gpu;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use mmcsim::backend::cpu::CpuBackend;
 use mmcsim::backend::gpu::GpuBackend;
+use mmcsim::backend::reference::ReferenceBackend;
 use mmcsim::backend::{Backend, Precision};
 use mmcsim::cli::validate::{
     shorten, validate_study, validation_cases, Comparison, Tolerances, CASE_SCALE_STEP,
@@ -60,7 +60,7 @@ fn compare_on(
 ) -> (Study, Vec<CaseSpec>, Comparison) {
     let (study, base) = short_study(name, duration);
     let cases = validation_cases(&study, &base, n);
-    let v = validate_study(&study, &cases, &CpuBackend::new(), backend).unwrap();
+    let v = validate_study(&study, &cases, &ReferenceBackend::new(), backend).unwrap();
     eprintln!(
         "{name} {} x{n}: LOS history {:.3e}, all channels {:.3e}, jitter {:.3e} (CPU {:.2} s, GPU {:.2} s)",
         backend.info().precision,
@@ -205,7 +205,9 @@ fn amsu_f32_meets_the_issue_tolerances() {
 /// Largest difference between the LOS histories of two cases of one run, over each signal's range.
 fn case_separation(study: &Study, base: &CaseSpec, n: usize) -> f64 {
     let cases = validation_cases(study, base, n);
-    let cpu = study.run(&CpuBackend::new(), &cases, Some(1)).unwrap();
+    let cpu = study
+        .run(&ReferenceBackend::new(), &cases, Some(1))
+        .unwrap();
     let mut closest = f64::INFINITY;
     for (i, oi) in cpu.iter().enumerate() {
         for (j, oj) in cpu.iter().enumerate() {
@@ -319,8 +321,8 @@ fn the_cpu_reference_against_itself_is_exact() {
     let v = validate_study(
         &study,
         &cases,
-        &CpuBackend::with_threads(1),
-        &CpuBackend::with_threads(2),
+        &ReferenceBackend::with_threads(1),
+        &ReferenceBackend::with_threads(2),
     )
     .unwrap();
     assert_eq!(v.comparison.max_rel_diff_history_all, 0.0);

@@ -16,11 +16,25 @@
 //! * Layouts are case-major and row-major: inputs `[case][sample 0..=K][channel]`,
 //!   outputs `[case][step 1..=K][channel]` (the value at the end of each step),
 //!   states `[case][mode][q, q']`, shapes `[row][mode]`.
+//!
+//! ## The backends
+//! * [`reference`]: [`ReferenceBackend`] (`--backend reference`), plain f64, the CPU twin of
+//!   the shader and the reference the others are validated against.
+//! * [`simd`]: [`CpuBackend`] (`--backend cpu`), the fast CPU backend, SIMD, f64 or f32.
+//! * [`gpu`]: [`gpu::GpuBackend`] (`--backend gpu`), wgpu/WGSL, f64 or f32.
+//! * [`select`]: which of them `--backend` and `--precision` give, and `--backend auto`.
+//! * [`host`]: the CPU model and the thread pools the CPU backends share.
+//! * [`coef`]: the per-mode coefficients all of them upload, in one order.
 
-pub mod cpu;
+pub mod coef;
 pub mod gpu;
+pub mod host;
+pub mod reference;
 pub mod select;
 pub mod simd;
+
+pub use self::reference::ReferenceBackend;
+pub use self::simd::CpuBackend;
 
 use crate::discretize::{discretize, Hold, StepCoefficients};
 use crate::error::{Error, Result};
@@ -185,6 +199,16 @@ impl BatchSpec {
             .map(|(&w, &z)| discretize(w, z, self.dt, self.hold))
             .collect()
     }
+
+    /// The coefficients of every case and mode, `[case][mode]`, packed by [`coef::pack`]
+    /// (what every backend uploads, in its precision).
+    pub fn packed_coefficients(&self) -> Vec<[f64; coef::COUNT]> {
+        self.step_coefficients()
+            .iter()
+            .zip(self.omega.iter().zip(&self.zeta))
+            .map(|(step, (&w, &z))| coef::pack(step, w, z))
+            .collect()
+    }
 }
 
 /// What a backend is: shown by `--backend auto`, `validate` and `bench`.
@@ -219,6 +243,11 @@ pub trait Batch: Send {
     fn state(&mut self) -> Result<Vec<f64>>;
     /// Replaces the modal states, `[case][mode][q, q']`.
     fn set_state(&mut self, state: &[f64]) -> Result<()>;
+    /// What the user should know about this batch, one line each, for the caller to show
+    /// (a large GPU batch's memory estimate); the library itself prints nothing.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// Checks the lengths of one `advance` call (shared by the backends).

@@ -1,8 +1,9 @@
 //! `--backend cpu|reference|gpu|auto` and `--precision f32|f64`: which backend a run gets, and why.
 
-use crate::backend::cpu::{cpu_model, CpuBackend};
 use crate::backend::gpu::{AdapterList, AdapterSummary, GpuBackend};
-use crate::backend::simd::SimdBackend;
+use crate::backend::host::cpu_model;
+use crate::backend::reference::ReferenceBackend;
+use crate::backend::simd::CpuBackend;
 use crate::backend::{Backend, Precision};
 use crate::error::{Error, Result};
 
@@ -78,7 +79,7 @@ pub fn select_backend(
     threads: Option<usize>,
 ) -> Result<(Box<dyn Backend>, String)> {
     let fast = |why: String| -> (Box<dyn Backend>, String) {
-        let b = SimdBackend::new(precision, threads);
+        let b = CpuBackend::new(precision, threads);
         let why = format!("{why}; {}", b.info().device);
         (Box::new(b), why)
     };
@@ -89,8 +90,8 @@ pub fn select_backend(
                 return Err(reference_f32_error());
             }
             let backend = match threads {
-                Some(t) => CpuBackend::with_threads(t),
-                None => CpuBackend::new(),
+                Some(t) => ReferenceBackend::with_threads(t),
+                None => ReferenceBackend::new(),
             };
             Ok((
                 Box::new(backend),

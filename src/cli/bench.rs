@@ -1,8 +1,9 @@
 //! `mmcsim bench`: integrator throughput on the EOS truth-model configuration, in
 //! case-mode-steps per second, against the arithmetic limit of the machine.
 //!
-//! The workload is the EOS A-1 truth model's shape, synthesised (deterministic
-//! pseudo-random numbers, so every backend and every run sees the same numbers):
+//! The workload is the EOS A-1 truth model's shape, synthesised
+//! ([`crate::fixtures::eos_like_spec`]: deterministic pseudo-random numbers, so every
+//! backend and every run sees the same numbers):
 //! `modes` modes (default 655: six rigid, the rest 0.5-150 Hz at `zeta = 0.0015`),
 //! first-order-hold inputs on 8 channels (3 disturbance torques, 2 gimbal torques,
 //! 3 wheel torques), 5 displacement outputs (LOS roll, LOS yaw, 3 gyro axes),
@@ -22,30 +23,31 @@ use std::time::Instant;
 use crate::acs::{AcsBank, AcsDesign, AcsParams};
 use rayon::prelude::*;
 
-use crate::backend::cpu::thread_pool;
-use crate::backend::{Backend, BatchSpec, Precision, Quantity, Shapes};
+use crate::backend::host::thread_pool;
+use crate::backend::{Backend, Precision};
 use crate::cli::run::BackendArgs;
-use crate::discretize::Hold;
 use crate::error::{Error, Result};
+use crate::fixtures::{
+    eos_like_spec, EOS_CONTROL_STEPS, EOS_DT, EOS_GYRO0, EOS_INERTIA, EOS_INPUTS, EOS_OUTPUTS,
+    EOS_WHEEL0,
+};
 use crate::jitter::JitterBank;
 use crate::sim::run_closed_loop;
 
 /// Fused multiply-adds per mode and step: 8 (modal force from 8 inputs) + 8 (exact update) + 5 (outputs).
 pub const FMA_PER_MODE_STEP: f64 = 21.0;
 /// Time step, s.
-pub const DT: f64 = 1e-3;
+const DT: f64 = EOS_DT;
 /// Steps per ACS sample (10 Hz at 1 ms).
-pub const CONTROL_STEPS: usize = 100;
+const CONTROL_STEPS: usize = EOS_CONTROL_STEPS;
 /// Input channels: 3 disturbances, 2 gimbal torques, 3 wheel torques.
-pub const N_INPUTS: usize = 8;
+const N_INPUTS: usize = EOS_INPUTS;
 /// Output rows: LOS roll, LOS yaw, gyro roll, pitch, yaw.
-pub const N_OUTPUTS: usize = 5;
+const N_OUTPUTS: usize = EOS_OUTPUTS;
 /// First wheel-torque input channel (roll, pitch, yaw follow).
-const WHEEL0: usize = 5;
+const WHEEL0: usize = EOS_WHEEL0;
 /// First gyro output row.
-const GYRO0: usize = 2;
-/// Rigid inertias of an EOS A-1 class spacecraft, kg m^2 (as in the ACS tests).
-const INERTIA: [f64; 3] = [1.5e4, 4.0e4, 4.5e4];
+const GYRO0: usize = EOS_GYRO0;
 /// Jitter windows the LOS rows stream into, s.
 const WINDOWS_S: [f64; 2] = [0.1, 1.0];
 
@@ -122,95 +124,6 @@ pub struct BenchReport {
     pub peak_rss_bytes: Option<u64>,
     /// Largest 1 s peak-to-peak LOS jitter over cases and both LOS rows (a finiteness check), rad.
     pub los_jitter_1s_max: f64,
-}
-
-/// Deterministic numbers in `[0, 1)` (a 64-bit LCG; the top 53 bits).
-struct Lcg(u64);
-
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    /// Uniform in `[-1, 1)`.
-    fn signed(&mut self) -> f64 {
-        2.0 * self.next() - 1.0
-    }
-}
-
-/// The synthetic EOS-shaped batch: `cases x modes`, 8 FOH inputs, 5 displacement rows.
-///
-/// Modes 0-2 are rigid translations (seen by no row), 3-5 rigid rotations with mass-normalised
-/// shapes `1/sqrt(I_a)` at wheel `a`, gyro `a` and (roll, yaw) the LOS rows, so the ACS sees
-/// `1/(I s^2)`. Flexible modes are log-uniform in 0.5-150 Hz, each case perturbed by up to 1 %,
-/// `zeta = 0.0015`; their wheel and gyro shapes are scaled so that the summed participation
-/// `I phi^2` stays near 0.17 (well above the ACS filter's corners, the loop stays stable).
-pub fn eos_like_spec(cases: usize, modes: usize) -> BatchSpec {
-    let mut r = Lcg(0x5EED_0E05_A1A1_0655);
-    let n_flex = modes.saturating_sub(6).max(1) as f64;
-    let base_hz: Vec<f64> = (0..modes)
-        .map(|i| {
-            if i < 6 {
-                0.0
-            } else {
-                0.5 * (150.0f64 / 0.5).powf(r.next())
-            }
-        })
-        .collect();
-    let mut omega = Vec::with_capacity(cases * modes);
-    let mut zeta = Vec::with_capacity(cases * modes);
-    for _ in 0..cases {
-        for &f in &base_hz {
-            omega.push(2.0 * std::f64::consts::PI * f * (1.0 + 0.01 * r.signed()));
-            zeta.push(if f == 0.0 { 0.0 } else { 0.0015 });
-        }
-    }
-    let mut phi_in = vec![0.0; N_INPUTS * modes];
-    let mut phi_out = vec![0.0; N_OUTPUTS * modes];
-    for i in 0..modes {
-        if i < 3 {
-            continue;
-        }
-        if i < 6 {
-            let a = i - 3;
-            let s = 1.0 / INERTIA[a].sqrt();
-            phi_in[(WHEEL0 + a) * modes + i] = s;
-            phi_in[a * modes + i] = s; // disturbance torque about axis a
-            phi_out[(GYRO0 + a) * modes + i] = s;
-            if a != 1 {
-                phi_out[(a / 2) * modes + i] = s; // LOS roll <- roll, LOS yaw <- yaw
-            }
-            continue;
-        }
-        for a in 0..3 {
-            let s = (0.5 / (n_flex * INERTIA[a])).sqrt();
-            phi_in[(WHEEL0 + a) * modes + i] = s * r.signed();
-            phi_in[a * modes + i] = s * r.signed();
-            phi_out[(GYRO0 + a) * modes + i] = s * r.signed();
-        }
-        for ch in 3..5 {
-            phi_in[ch * modes + i] = (0.5 / (n_flex * INERTIA[0])).sqrt() * r.signed();
-        }
-        for row in 0..2 {
-            phi_out[row * modes + i] = (0.5 / (n_flex * INERTIA[0])).sqrt() * r.signed();
-        }
-    }
-    BatchSpec {
-        dt: DT,
-        hold: Hold::FirstOrder,
-        n_cases: cases,
-        n_modes: modes,
-        n_inputs: N_INPUTS,
-        omega,
-        zeta,
-        phi_in: Shapes::Shared(phi_in),
-        phi_out: Shapes::Shared(phi_out),
-        quantities: vec![Quantity::Displacement; N_OUTPUTS],
-    }
 }
 
 /// Frequencies of the open-loop channels, Hz: disturbances (reaction wheel, cryocooler,
@@ -318,11 +231,14 @@ pub fn run_bench_jitter(
         }
     }
     let spec = eos_like_spec(cases, modes);
-    let acs = AcsDesign::new(&AcsParams::default(), Some(INERTIA), "bench")?;
+    let acs = AcsDesign::new(&AcsParams::default(), Some(EOS_INERTIA), "bench")?;
     let mut bank = AcsBank::new(&acs.discrete, cases);
     let mut jitter = JitterBank::new(cases, 2, DT, &WINDOWS_S)?;
     let t0 = Instant::now();
     let mut batch = backend.create_batch(&spec)?;
+    for note in batch.notes() {
+        eprintln!("mmcsim: {note}");
+    }
     let setup_s = t0.elapsed().as_secs_f64();
     // The CPU backends' thread count; a GPU backend's host side gets all cores.
     let threads = match backend.info().threads {
@@ -560,34 +476,14 @@ pub fn run(a: &BenchArgs) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::cpu::CpuBackend;
-
-    #[test]
-    fn rigid_rotations_give_the_acs_the_inertias() {
-        // The ACS design assumes 1/(I s^2) per axis: the rigid compliance gyro x wheel must be 1/I.
-        let s = eos_like_spec(1, 40);
-        let (Shapes::Shared(pi), Shapes::Shared(po)) = (&s.phi_in, &s.phi_out) else {
-            panic!("shared shapes expected");
-        };
-        for a in 0..3 {
-            let c: f64 = (0..6)
-                .map(|i| pi[(WHEEL0 + a) * 40 + i] * po[(GYRO0 + a) * 40 + i])
-                .sum();
-            assert!((c * INERTIA[a] - 1.0).abs() < 1e-12, "axis {a}: {c}");
-        }
-        s.validate().unwrap();
-        assert!(s
-            .omega
-            .iter()
-            .all(|w| *w <= 2.0 * std::f64::consts::PI * 151.5));
-    }
+    use crate::backend::reference::ReferenceBackend;
 
     #[test]
     fn the_closed_loop_stays_bounded_and_the_counts_add_up() {
         // 20 s of closed loop: an unstable ACS loop (double integrator, 0.03 Hz) would grow by
         // orders of magnitude; the disturbances (<= 0.05 N m on 1.5e4 kg m^2) bound the attitude
         // jitter well under 1e-3 rad.
-        let r = run_bench(&CpuBackend::with_threads(1), 2, 30, 20_000).unwrap();
+        let r = run_bench(&ReferenceBackend::with_threads(1), 2, 30, 20_000).unwrap();
         assert!(r.los_jitter_1s_max.is_finite() && r.los_jitter_1s_max > 0.0);
         assert!(r.los_jitter_1s_max < 1e-3, "{}", r.los_jitter_1s_max);
         let work = r.case_mode_steps_per_s * r.wall_s;
@@ -639,10 +535,10 @@ mod tests {
         // 5 cases x 300 modes: 2 slices of 256 modes per case, so 3 threads take the
         // (case, slice) path and 1 the per-case one. Every jitter figure of every case
         // must agree bit for bit, in both precisions.
-        use crate::backend::simd::SimdBackend;
+        use crate::backend::simd::CpuBackend;
         for precision in [Precision::F64, Precision::F32] {
             let figures = |threads: usize| {
-                let backend = SimdBackend::new(precision, Some(threads));
+                let backend = CpuBackend::new(precision, Some(threads));
                 let (r, jitter) = run_bench_jitter(&backend, 5, 300, 1_000).unwrap();
                 assert_eq!(r.threads, threads);
                 let mut bits = Vec::new();
@@ -668,10 +564,10 @@ mod tests {
         // sums, FMAs): the outputs differ by summation rounding only, ~1e-15 relative, and
         // the stable loop does not amplify it; 1e-9 on the 0.1 s and 1 s jitter is wide
         // and still catches any wrong input, coefficient or ACS wiring.
-        use crate::backend::simd::SimdBackend;
-        let (_, want) = run_bench_jitter(&CpuBackend::with_threads(1), 3, 40, 2_000).unwrap();
+        use crate::backend::simd::CpuBackend;
+        let (_, want) = run_bench_jitter(&ReferenceBackend::with_threads(1), 3, 40, 2_000).unwrap();
         let (_, got) =
-            run_bench_jitter(&SimdBackend::new(Precision::F64, Some(2)), 3, 40, 2_000).unwrap();
+            run_bench_jitter(&CpuBackend::new(Precision::F64, Some(2)), 3, 40, 2_000).unwrap();
         for c in 0..3 {
             for ch in 0..2 {
                 for (g, w) in got
@@ -693,7 +589,7 @@ mod tests {
 
     #[test]
     fn zero_sizes_are_input_errors() {
-        let e = run_bench(&CpuBackend::with_threads(1), 0, 10, 10).unwrap_err();
+        let e = run_bench(&ReferenceBackend::with_threads(1), 0, 10, 10).unwrap_err();
         assert_eq!(e.exit_code(), 2);
         assert!(e.to_string().starts_with("--cases"), "{e}");
     }

@@ -116,6 +116,9 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     };
     let backend = a.backend.open()?;
     let mut batch = backend.create_batch(&spec)?;
+    for note in batch.notes() {
+        eprintln!("mmcsim: {note}");
+    }
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
     let csv_path = a.out.join("outputs.csv");
     let mut csv = AtomicFile::create(&csv_path)?;

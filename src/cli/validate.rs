@@ -35,7 +35,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::backend::cpu::CpuBackend;
+use crate::backend::reference::ReferenceBackend;
 use crate::backend::select::{select_backend, BackendKind};
 use crate::backend::{Backend, BackendInfo, Precision};
 use crate::error::{Error, Result};
@@ -393,7 +393,7 @@ pub struct Validation {
 pub fn validate_study(
     study: &Study,
     cases: &[CaseSpec],
-    reference: &CpuBackend,
+    reference: &ReferenceBackend,
     backend: &dyn Backend,
 ) -> Result<Validation> {
     let t0 = Instant::now();
@@ -577,8 +577,8 @@ pub fn run(a: &ValidateArgs) -> Result<()> {
     let (study, base) = from_scenario(&sc, &a.scenario)?;
     let cases = validation_cases(&study, &base, a.cases);
     let reference = match a.threads {
-        Some(t) => CpuBackend::with_threads(t),
-        None => CpuBackend::new(),
+        Some(t) => ReferenceBackend::with_threads(t),
+        None => ReferenceBackend::new(),
     };
     let v = validate_study(&study, &cases, &reference, backend.as_ref())?;
     let (ref_info, info) = (reference.info(), backend.info());

@@ -534,7 +534,7 @@ impl Study {
         // 1.3e-5 with an f64 predictor). The predictor is usually a handful of modes.
         let predicted = if backend.info().precision == crate::backend::Precision::F32 {
             let f64_predictor =
-                crate::backend::simd::SimdBackend::new(crate::backend::Precision::F64, None);
+                crate::backend::simd::CpuBackend::new(crate::backend::Precision::F64, None);
             self.predict(&f64_predictor, cases)?
         } else {
             self.predict(backend, cases)?

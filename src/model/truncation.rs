@@ -108,7 +108,7 @@ impl Truncated {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::cpu::CpuBackend;
+    use crate::backend::reference::ReferenceBackend;
     use crate::backend::{Backend, BatchSpec, Quantity, Shapes};
     use crate::discretize::Hold;
     use crate::model::{row_major, Dof};
@@ -152,7 +152,7 @@ mod tests {
             phi_out: Shapes::Shared(row_major(&model.phi_out)),
             quantities: vec![Quantity::Displacement],
         };
-        let mut batch = CpuBackend::new().create_batch(&spec).unwrap();
+        let mut batch = ReferenceBackend::new().create_batch(&spec).unwrap();
         let mut y = Vec::new();
         run_open_loop(
             batch.as_mut(),

@@ -3,28 +3,15 @@
 use std::ops::Range;
 use std::sync::Arc;
 
-use super::plan::{self, COEFS_PER_MODE};
+use super::contract::{Bound, Params};
+use super::plan;
 use super::shader::{real_bytes, ShaderVariant};
 use super::Context;
-use crate::backend::{check_advance_lengths, Batch, BatchSpec, Precision, Shapes};
+use crate::backend::{check_advance_lengths, coef, Batch, BatchSpec, Precision, Shapes};
 use crate::error::{Error, Result};
 
 /// Largest workgroup the batch asks for (every WebGPU adapter allows 256).
 const MAX_WORKGROUP: u32 = 256;
-
-/// The uniform block of the shader (`struct Params`).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    n_cases: u32,
-    n_modes: u32,
-    n_inputs: u32,
-    n_outputs: u32,
-    steps: u32,
-    phi_in_stride: u32,
-    phi_out_stride: u32,
-    pad: u32,
-}
 
 /// The resident buffers of one sub-batch of cases.
 struct SubBatch {
@@ -50,15 +37,13 @@ pub(crate) struct GpuBatch {
     subs: Vec<SubBatch>,
     max_cases: usize,
     max_binding: u64,
-    shared_phi_in: Option<wgpu::Buffer>,
-    shared_phi_out: Option<wgpu::Buffer>,
-    quantity: wgpu::Buffer,
-    params: wgpu::Buffer,
-    /// The shader's completed-steps word (`done`).
-    done: wgpu::Buffer,
+    /// Shared shapes, output kinds, `Params` and the shader's completed-steps word (`done`).
+    shared: SharedBuffers,
     /// Most steps one dispatch may run (the driver's loop cap, where it has one).
     max_steps_per_dispatch: usize,
     chunk: Option<ChunkBuffers>,
+    /// What [`Batch::notes`] returns.
+    notes: Vec<String>,
 }
 
 /// `values` in the working precision, as bytes.
@@ -93,7 +78,49 @@ fn floor_pow2(x: u32) -> u32 {
     1 << (31 - x.max(1).leading_zeros())
 }
 
+/// The resident buffers every sub-batch shares.
+struct SharedBuffers {
+    phi_in: Option<wgpu::Buffer>,
+    phi_out: Option<wgpu::Buffer>,
+    quantity: wgpu::Buffer,
+    params: wgpu::Buffer,
+    done: wgpu::Buffer,
+}
+
+/// Creates buffers on one device and fills them (`COPY_DST` is added to every usage).
+struct Uploader<'a> {
+    ctx: &'a Context,
+    precision: Precision,
+}
+
+impl Uploader<'_> {
+    /// A buffer holding `bytes` (at least [`binding_size`] of them).
+    fn bytes(&self, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        let buffer = self.empty(label, binding_size(bytes.len() as u64), usage);
+        self.ctx.queue.write_buffer(&buffer, 0, bytes);
+        buffer
+    }
+
+    /// A storage buffer holding `values` in the working precision.
+    fn reals(&self, label: &str, values: impl Iterator<Item = f64>) -> wgpu::Buffer {
+        let bytes = to_bytes(values, self.precision);
+        self.bytes(label, &bytes, wgpu::BufferUsages::STORAGE)
+    }
+
+    /// An uninitialised buffer of `size` bytes.
+    fn empty(&self, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+        self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: usage | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+}
+
 impl GpuBatch {
+    /// Plans, compiles and uploads a batch: the sub-batch split, the shader variant, the
+    /// per-dispatch step limit, then the resident buffers (out-of-memory becomes `Error::Gpu`).
     pub(crate) fn new(
         ctx: Arc<Context>,
         spec: &BatchSpec,
@@ -103,129 +130,28 @@ impl GpuBatch {
     ) -> Result<Self> {
         let precision = ctx.precision;
         let split = plan::plan_split(spec, precision, max_binding)?;
-        let resident = plan::resident_bytes(spec, precision);
-        let chunk_1k = plan::chunk_bytes(spec, precision, split.max_cases, 1000);
-        if resident + chunk_1k > super::PRINT_ESTIMATE_ABOVE_BYTES {
-            eprintln!(
-                "mmcsim: GPU batch of {} cases x {} modes ({precision}) needs about {:.1} MiB resident on {} \
-                 plus {:.1} MiB per 1000-step chunk, in {} sub-batch(es)",
-                spec.n_cases,
-                spec.n_modes,
-                resident as f64 / 1048576.0,
-                ctx.info.name,
-                chunk_1k as f64 / 1048576.0,
-                split.subs.len()
-            );
-        }
+        let notes = memory_notes(&ctx, spec, &split);
         let variant = choose_variant(&ctx, spec, subgroups);
         let pipeline = ctx.pipeline(&variant)?;
-        let max_steps_per_dispatch = if let Some(k) = steps_per_dispatch {
-            k.min(u32::MAX as usize)
-        } else if ctx.is_llvmpipe() {
-            // Half the cap, for margin; the `done` check catches an estimate that is still short.
-            let per_step =
-                variant.loop_iterations_per_step(spec.n_inputs as u32, spec.n_outputs() as u32);
-            let prologue = 2 * per_step;
-            ((super::LLVMPIPE_LOOP_LIMIT / 2).saturating_sub(prologue) / per_step).max(1) as usize
-        } else {
-            u32::MAX as usize
-        };
+        let max_steps_per_dispatch =
+            steps_per_dispatch_limit(&ctx, spec, &variant, steps_per_dispatch);
 
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let device = &ctx.device;
-        let upload = |label: &str, bytes: &[u8], usage: wgpu::BufferUsages| {
-            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: binding_size(bytes.len() as u64),
-                usage: usage | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            ctx.queue.write_buffer(&buffer, 0, bytes);
-            buffer
+        let up = Uploader {
+            ctx: &ctx,
+            precision,
         };
-        let storage = wgpu::BufferUsages::STORAGE;
-        let (n, m, p) = (spec.n_modes, spec.n_inputs, spec.n_outputs());
-        let steps = spec.step_coefficients();
-        let mut subs = Vec::with_capacity(split.subs.len());
-        for cases in split.subs {
-            let modes = cases.start * n..cases.end * n;
-            let coefs = steps[modes.clone()]
-                .iter()
-                .zip(
-                    spec.omega[modes.clone()]
-                        .iter()
-                        .zip(&spec.zeta[modes.clone()]),
-                )
-                .flat_map(|(c, (&w, &z))| {
-                    let row: [f64; COEFS_PER_MODE] = [
-                        c.e[0][0],
-                        c.e[0][1],
-                        c.e[1][0],
-                        c.e[1][1],
-                        c.g0[0],
-                        c.g0[1],
-                        c.g1[0],
-                        c.g1[1],
-                        2.0 * z * w,
-                        w * w,
-                    ];
-                    row
-                });
-            let coef = upload("coefficients", &to_bytes(coefs, precision), storage);
-            let state = upload(
-                "state",
-                &to_bytes(std::iter::repeat_n(0.0, 2 * cases.len() * n), precision),
-                storage | wgpu::BufferUsages::COPY_SRC,
-            );
-            let per_case = |shapes: &Shapes, rows: usize, label: &str| match shapes {
-                Shapes::PerCase(v) => {
-                    let r = cases.start * rows * n..cases.end * rows * n;
-                    Some(upload(
-                        label,
-                        &to_bytes(v[r].iter().copied(), precision),
-                        storage,
-                    ))
-                }
-                Shapes::Shared(_) => None,
-            };
-            let phi_in = per_case(&spec.phi_in, m, "phi_in");
-            let phi_out = per_case(&spec.phi_out, p, "phi_out");
-            subs.push(SubBatch {
-                cases,
-                coef,
-                state,
-                phi_in,
-                phi_out,
-            });
-        }
-        let shared = |shapes: &Shapes, label: &str| match shapes {
-            Shapes::Shared(v) => Some(upload(
-                label,
-                &to_bytes(v.iter().copied(), precision),
-                storage,
-            )),
-            Shapes::PerCase(_) => None,
-        };
-        let shared_phi_in = shared(&spec.phi_in, "phi_in (shared)");
-        let shared_phi_out = shared(&spec.phi_out, "phi_out (shared)");
-        let codes: Vec<u32> = spec.quantities.iter().map(|q| q.code()).collect();
-        let quantity = upload("quantity", bytemuck::cast_slice(&codes), storage);
-        let params = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("params"),
-            size: std::mem::size_of::<Params>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let done = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("done"),
-            size: 16,
-            usage: storage | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
+        let coefs = spec.packed_coefficients();
+        let subs = split
+            .subs
+            .into_iter()
+            .map(|cases| upload_sub_batch(&up, spec, &coefs, cases))
+            .collect();
+        let shared = upload_shared(&up, spec);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!(
                 "cannot allocate {:.1} MiB for the batch on {}: {e}",
-                resident as f64 / 1048576.0,
+                plan::resident_bytes(spec, precision) as f64 / 1048576.0,
                 ctx.info.name
             )));
         }
@@ -237,13 +163,10 @@ impl GpuBatch {
             pipeline,
             subs,
             max_binding,
-            shared_phi_in,
-            shared_phi_out,
-            quantity,
-            params,
-            done,
+            shared,
             max_steps_per_dispatch,
             chunk: None,
+            notes,
         })
     }
 
@@ -404,40 +327,32 @@ impl GpuBatch {
             pad: 0,
         };
         let queue = &self.ctx.queue;
-        queue.write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        queue.write_buffer(&self.done, 0, &u32::MAX.to_le_bytes());
+        let shared = &self.shared;
+        queue.write_buffer(&shared.params, 0, bytemuck::bytes_of(&params));
+        queue.write_buffer(&shared.done, 0, &u32::MAX.to_le_bytes());
         if !in_bytes.is_empty() {
             queue.write_buffer(&chunk.inputs, 0, &in_bytes);
         }
-        let phi_in = sub
-            .phi_in
-            .as_ref()
-            .or(self.shared_phi_in.as_ref())
-            .expect("shapes are shared or per case");
-        let phi_out = sub
-            .phi_out
-            .as_ref()
-            .or(self.shared_phi_out.as_ref())
-            .expect("shapes are shared or per case");
-        let buffers = [
-            &self.params,
-            &sub.coef,
-            &sub.state,
-            &chunk.inputs,
-            &chunk.outputs,
-            phi_in,
-            phi_out,
-            &self.quantity,
-            &self.done,
-        ];
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
-            .iter()
-            .enumerate()
-            .map(|(i, buf)| wgpu::BindGroupEntry {
-                binding: i as u32,
-                resource: buf.as_entire_binding(),
-            })
-            .collect();
+        let bound = Bound {
+            params: &shared.params,
+            coef: &sub.coef,
+            state: &sub.state,
+            inputs: &chunk.inputs,
+            outputs: &chunk.outputs,
+            phi_in: sub
+                .phi_in
+                .as_ref()
+                .or(shared.phi_in.as_ref())
+                .expect("shapes are shared or per case"),
+            phi_out: sub
+                .phi_out
+                .as_ref()
+                .or(shared.phi_out.as_ref())
+                .expect("shapes are shared or per case"),
+            quantity: &shared.quantity,
+            done: &shared.done,
+        };
+        let entries = bound.entries();
         let device = &self.ctx.device;
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("modal_step"),
@@ -463,7 +378,7 @@ impl GpuBatch {
             encoder.copy_buffer_to_buffer(&chunk.outputs, 0, &chunk.readback, 0, out_bytes);
         }
         let done_at = out_bytes.div_ceil(8) * 8;
-        encoder.copy_buffer_to_buffer(&self.done, 0, &chunk.readback, done_at, 4);
+        encoder.copy_buffer_to_buffer(&self.shared.done, 0, &chunk.readback, done_at, 4);
         let bytes = self.submit_and_read(encoder, &chunk.readback, done_at + 8)?;
         let at = done_at as usize;
         let done = u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
@@ -484,6 +399,106 @@ impl GpuBatch {
             }
         }
         Ok(())
+    }
+}
+
+/// The memory estimate of a batch above [`super::NOTE_ESTIMATE_ABOVE_BYTES`], as a note.
+fn memory_notes(ctx: &Context, spec: &BatchSpec, split: &plan::SplitPlan) -> Vec<String> {
+    let precision = ctx.precision;
+    let resident = plan::resident_bytes(spec, precision);
+    let chunk_1k = plan::chunk_bytes(spec, precision, split.max_cases, 1000);
+    if resident + chunk_1k <= super::NOTE_ESTIMATE_ABOVE_BYTES {
+        return Vec::new();
+    }
+    vec![format!(
+        "GPU batch of {} cases x {} modes ({precision}) needs about {:.1} MiB resident on {} \
+         plus {:.1} MiB per 1000-step chunk, in {} sub-batch(es)",
+        spec.n_cases,
+        spec.n_modes,
+        resident as f64 / 1048576.0,
+        ctx.info.name,
+        chunk_1k as f64 / 1048576.0,
+        split.subs.len()
+    )]
+}
+
+/// Most steps one dispatch may run: the knob, else half llvmpipe's loop cap (for margin;
+/// the `done` check catches an estimate that is still short), else no limit.
+fn steps_per_dispatch_limit(
+    ctx: &Context,
+    spec: &BatchSpec,
+    variant: &ShaderVariant,
+    knob: Option<usize>,
+) -> usize {
+    if let Some(k) = knob {
+        k.min(u32::MAX as usize)
+    } else if ctx.is_llvmpipe() {
+        let per_step =
+            variant.loop_iterations_per_step(spec.n_inputs as u32, spec.n_outputs() as u32);
+        let prologue = 2 * per_step;
+        ((super::LLVMPIPE_LOOP_LIMIT / 2).saturating_sub(prologue) / per_step).max(1) as usize
+    } else {
+        u32::MAX as usize
+    }
+}
+
+/// The resident buffers of the sub-batch of `cases`: coefficients (`coefs` is the whole
+/// batch's, [`BatchSpec::packed_coefficients`]), states at rest, and per-case shapes.
+fn upload_sub_batch(
+    up: &Uploader<'_>,
+    spec: &BatchSpec,
+    coefs: &[[f64; coef::COUNT]],
+    cases: Range<usize>,
+) -> SubBatch {
+    let (n, m, p) = (spec.n_modes, spec.n_inputs, spec.n_outputs());
+    let modes = cases.start * n..cases.end * n;
+    let coef = up.reals("coefficients", coefs[modes].iter().flatten().copied());
+    let state = up.bytes(
+        "state",
+        &to_bytes(std::iter::repeat_n(0.0, 2 * cases.len() * n), up.precision),
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+    );
+    let per_case = |shapes: &Shapes, rows: usize, label: &str| match shapes {
+        Shapes::PerCase(v) => {
+            let r = cases.start * rows * n..cases.end * rows * n;
+            Some(up.reals(label, v[r].iter().copied()))
+        }
+        Shapes::Shared(_) => None,
+    };
+    SubBatch {
+        phi_in: per_case(&spec.phi_in, m, "phi_in"),
+        phi_out: per_case(&spec.phi_out, p, "phi_out"),
+        cases,
+        coef,
+        state,
+    }
+}
+
+/// The buffers all sub-batches share: shared shapes, output kinds, `Params` and `done`.
+fn upload_shared(up: &Uploader<'_>, spec: &BatchSpec) -> SharedBuffers {
+    let shared = |shapes: &Shapes, label: &str| match shapes {
+        Shapes::Shared(v) => Some(up.reals(label, v.iter().copied())),
+        Shapes::PerCase(_) => None,
+    };
+    let codes: Vec<u32> = spec.quantities.iter().map(|q| q.code()).collect();
+    SharedBuffers {
+        phi_in: shared(&spec.phi_in, "phi_in (shared)"),
+        phi_out: shared(&spec.phi_out, "phi_out (shared)"),
+        quantity: up.bytes(
+            "quantity",
+            bytemuck::cast_slice(&codes),
+            wgpu::BufferUsages::STORAGE,
+        ),
+        params: up.empty(
+            "params",
+            std::mem::size_of::<Params>() as u64,
+            wgpu::BufferUsages::UNIFORM,
+        ),
+        done: up.empty(
+            "done",
+            16,
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        ),
     }
 }
 
@@ -596,6 +611,10 @@ impl Batch for GpuBatch {
         // Flush the writes now so that a failure shows here rather than at the next chunk.
         let index = self.ctx.queue.submit([]);
         self.wait(index)
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.notes.clone()
     }
 }
 

@@ -18,6 +18,7 @@
 //! * Device loss, out-of-memory and validation errors become [`Error::Gpu`].
 
 mod batch;
+pub mod contract;
 pub mod plan;
 pub mod shader;
 
@@ -36,10 +37,11 @@ pub const HOW_TO_GET_AN_ADAPTER: &str = "install a Vulkan driver for your GPU, o
 /// Loop iterations llvmpipe lets one shader invocation run before it leaves the loop.
 pub const LLVMPIPE_LOOP_LIMIT: u64 = 65535;
 
-/// Device memory above which [`GpuBackend::create_batch`] prints its estimate to stderr.
-pub const PRINT_ESTIMATE_ABOVE_BYTES: u64 = 256 << 20;
+/// Device memory above which a batch's [`Batch::notes`] give its estimate.
+pub const NOTE_ESTIMATE_ABOVE_BYTES: u64 = 256 << 20;
 
-/// The wgpu/WGSL backend on one adapter.
+/// The wgpu/WGSL backend on one adapter. Clones share the device.
+#[derive(Clone)]
 pub struct GpuBackend {
     ctx: Arc<Context>,
     /// Test and diagnostic knob: the largest buffer binding the batch planner may use.
@@ -292,38 +294,9 @@ impl GpuBackend {
             });
         }
 
-        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("modal_step bindings"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                storage(1, true),
-                storage(2, false),
-                storage(3, true),
-                storage(4, false),
-                storage(5, true),
-                storage(6, true),
-                storage(7, true),
-                storage(8, false),
-            ],
+            entries: &contract::layout_entries(),
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("modal_step layout"),

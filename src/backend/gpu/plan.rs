@@ -12,11 +12,8 @@
 use std::ops::Range;
 
 use crate::backend::gpu::shader::real_bytes;
-use crate::backend::{BatchSpec, Precision};
+use crate::backend::{coef, BatchSpec, Precision};
 use crate::error::{Error, Result};
-
-/// Reals per (case, mode) in the coefficient buffer: E (4), G0 (2), G1 (2), 2 zeta omega, omega^2.
-pub const COEFS_PER_MODE: usize = 10;
 
 /// Fewest steps a sub-batch's chunk buffers must hold, so that splitting by
 /// cases does not leave pieces so short that dispatch overhead dominates.
@@ -52,7 +49,7 @@ fn sizes(spec: &BatchSpec, s: u64) -> Sizes {
     );
     let (pin, pout) = (m * n * s, p * n * s);
     Sizes {
-        coef: n * COEFS_PER_MODE as u64 * s,
+        coef: n * coef::COUNT as u64 * s,
         state: 2 * n * s,
         phi_in_case: if spec.phi_in.is_per_case() { pin } else { 0 },
         phi_out_case: if spec.phi_out.is_per_case() { pout } else { 0 },

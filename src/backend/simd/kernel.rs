@@ -8,7 +8,7 @@
 //! that instruction set.
 //!
 //! Time blocking: for one lane group the loop runs every step of the tile, so
-//! the group's state, its ten coefficients and its shape rows stay in
+//! the group's state, its [`coef::COUNT`] coefficients and its shape rows stay in
 //! registers or L1; the modal force at the end of step `k` is kept as the force
 //! at the start of step `k + 1` (computed once per sample). Outputs are summed
 //! lane-wise into `yacc[step][row]` (one `[T; L]` per output row and step) in
@@ -17,10 +17,11 @@
 
 use super::lanes::Lanes;
 use super::real::Real;
+use crate::backend::coef;
 
-/// Coefficient rows per lane group, in storage order: `E11, E12, E21, E22,
-/// G0q, G0v, G1q, G1v, -2 zeta omega, -omega^2`.
-pub const N_COEF: usize = 10;
+/// Coefficient rows per lane group, in [`coef`] order (`E11, E12, E21, E22, G0q, G0v,
+/// G1q, G1v, -2 zeta omega, -omega^2`: the last two stored negated).
+pub const N_COEF: usize = coef::COUNT;
 
 /// Sizes of one batch, as the kernel sees them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,8 +91,10 @@ pub fn tile<T: Real, const L: usize, V: Lanes<T, L>>(
     let u = &u[..(steps + 1) * m];
     for g in 0..d.groups {
         let c = &coef[g * N_COEF..(g + 1) * N_COEF];
-        let [e11, e12, e21, e22, g0q, g0v, g1q, g1v, tzw, w2]: [V; N_COEF] =
-            std::array::from_fn(|i| V::load(&c[i]));
+        let ld = |at: usize| V::load(&c[at]);
+        let (e11, e12, e21, e22) = (ld(coef::E11), ld(coef::E12), ld(coef::E21), ld(coef::E22));
+        let (g0q, g0v, g1q, g1v) = (ld(coef::G0Q), ld(coef::G0V), ld(coef::G1Q), ld(coef::G1V));
+        let (tzw, w2) = (ld(coef::TWO_ZETA_OMEGA), ld(coef::OMEGA_SQ));
         let sh = &shapes[g * rows..(g + 1) * rows];
         let (phi_in, phi_out) = sh.split_at(m);
         let (phi_d, rest) = phi_out.split_at(d.nd);
@@ -192,8 +195,18 @@ pub fn tile_fixed<
         for h in 0..L / H {
             let ld = |a: &[T; L]| V::load(part::<T, L, H>(a, h));
             // The two acceleration coefficients are not needed: no acceleration rows.
-            let [e11, e12, e21, e22, g0q, g0v, g1q, g1v]: [V; 8] =
-                std::array::from_fn(|i| ld(&c[i]));
+            let (e11, e12, e21, e22) = (
+                ld(&c[coef::E11]),
+                ld(&c[coef::E12]),
+                ld(&c[coef::E21]),
+                ld(&c[coef::E22]),
+            );
+            let (g0q, g0v, g1q, g1v) = (
+                ld(&c[coef::G0Q]),
+                ld(&c[coef::G0V]),
+                ld(&c[coef::G1Q]),
+                ld(&c[coef::G1V]),
+            );
             let phi_in: [V; M] = std::array::from_fn(|j| ld(&sh[j]));
             let phi_d: [V; P] = std::array::from_fn(|r| ld(&sh[M + r]));
             let (mut q, mut v) = (ld(&st[0]), ld(&st[1]));

@@ -1,5 +1,5 @@
-//! The fast CPU backend: the reference step ([`crate::backend::cpu`]) reorganised
-//! for SIMD, in f64 or f32.
+//! The fast CPU backend (`--backend cpu`, [`CpuBackend`]): the reference step
+//! ([`crate::backend::reference`]) reorganised for SIMD, in f64 or f32.
 //!
 //! * Layout: per case, modes in lane groups of `L` (one vector register),
 //!   structure of arrays inside a group (`[T; L]` per coefficient, per shape row,
@@ -33,9 +33,9 @@ use rayon::prelude::*;
 use self::isa::{Kernels, TileFn};
 use self::kernel::{Dims, FIXED_M, FIXED_ND, N_COEF};
 use self::real::Real;
-use crate::backend::cpu::{cpu_model, thread_pool};
+use crate::backend::host::{cpu_model, thread_pool};
 use crate::backend::{
-    check_advance_lengths, Backend, BackendInfo, Batch, BatchSpec, Precision, Quantity,
+    check_advance_lengths, coef, Backend, BackendInfo, Batch, BatchSpec, Precision, Quantity,
 };
 use crate::error::{Error, Result};
 
@@ -49,9 +49,9 @@ const SLICE_MODES: usize = 256;
 /// Bounds on the steps per tile (the upper one keeps the converted inputs small too).
 const TILE_STEPS: (usize, usize) = (8, 1024);
 
-/// The fast CPU backend (`cpu-simd`).
+/// The fast CPU backend: what `--backend cpu` selects (its [`BackendInfo::backend`] is `cpu-simd`).
 #[derive(Debug, Clone)]
-pub struct SimdBackend {
+pub struct CpuBackend {
     precision: Precision,
     threads: Option<usize>,
     isa: Isa,
@@ -60,7 +60,7 @@ pub struct SimdBackend {
     specialise: bool,
 }
 
-impl SimdBackend {
+impl CpuBackend {
     /// A backend in `precision` on `threads` workers (`None`: rayon's global pool,
     /// all cores), with the best instruction set this CPU has.
     pub fn new(precision: Precision, threads: Option<usize>) -> Self {
@@ -102,7 +102,7 @@ impl SimdBackend {
     }
 }
 
-impl Backend for SimdBackend {
+impl Backend for CpuBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
             backend: "cpu-simd".into(),
@@ -227,26 +227,14 @@ impl<T: Real, const L: usize> LaneBatch<T, L> {
         };
 
         let mut coef = vec![[T::ZERO; L]; b * groups * N_COEF];
-        for (i, (s, (&w, &z))) in spec
-            .step_coefficients()
-            .iter()
-            .zip(spec.omega.iter().zip(&spec.zeta))
-            .enumerate()
-        {
+        for (i, mut values) in spec.packed_coefficients().into_iter().enumerate() {
             let (case, mode) = (i / n, i % n);
             let base = (case * groups + mode / L) * N_COEF;
-            let values = [
-                s.e[0][0],
-                s.e[0][1],
-                s.e[1][0],
-                s.e[1][1],
-                s.g0[0],
-                s.g0[1],
-                s.g1[0],
-                s.g1[1],
-                -2.0 * z * w,
-                -(w * w),
-            ];
+            // The kernel adds the acceleration terms with FMAs: it wants them negated
+            // (negation is exact, so the same numbers as the reference's subtraction).
+            for at in [coef::TWO_ZETA_OMEGA, coef::OMEGA_SQ] {
+                values[at] = -values[at];
+            }
             for (row, x) in values.into_iter().enumerate() {
                 coef[base + row][mode % L] = T::from_f64(x);
             }
@@ -477,7 +465,7 @@ impl<T: Real, const L: usize> Job<'_, T, L> {
                     ..self.dims
                 };
                 // SAFETY: `kernel` was chosen for an instruction set this CPU supports
-                // (`SimdBackend` only holds a supported `Isa`).
+                // (`CpuBackend` only holds a supported `Isa`).
                 unsafe {
                     (self.kernel)(
                         &dims,
@@ -500,61 +488,29 @@ impl<T: Real, const L: usize> Job<'_, T, L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::backend::Shapes;
-    use crate::discretize::Hold;
+    use crate::fixtures;
 
-    /// An EOS-shaped batch (8 inputs, 5 displacement rows) with mixed modes, and inputs.
+    /// An EOS-shaped batch (8 inputs, 5 displacement rows, per-case output shapes) with
+    /// modes of every regime, and an initial state.
     fn eos_shaped(cases: usize, modes: usize) -> (BatchSpec, Vec<f64>) {
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut r = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let (mut omega, mut zeta) = (Vec::new(), Vec::new());
-        for i in 0..cases * modes {
-            // Rigid, slow, fast and heavily damped modes.
-            let (w, z) = match i % 4 {
-                0 => (0.0, 0.0),
-                1 => (2.0 * std::f64::consts::PI * 0.3 * (1.0 + r()), 0.0015),
-                2 => (2.0 * std::f64::consts::PI * 150.0 * r(), 0.02 * r()),
-                _ => (40.0 * r(), 1.0 + r()),
-            };
-            omega.push(w);
-            zeta.push(z);
-        }
-        let mut sym = |n: usize| (0..n).map(|_| 2.0 * r() - 1.0).collect::<Vec<f64>>();
-        let spec = BatchSpec {
-            dt: 1e-3,
-            hold: Hold::FirstOrder,
-            n_cases: cases,
-            n_modes: modes,
-            n_inputs: FIXED_M,
-            omega,
-            zeta,
-            phi_in: Shapes::Shared(sym(FIXED_M * modes)),
-            phi_out: Shapes::PerCase(sym(cases * FIXED_ND * modes)),
-            quantities: vec![Quantity::Displacement; FIXED_ND],
-        };
-        let state0 = sym(cases * modes * 2);
+        let mut rng = fixtures::stream(0x9E37_79B9_7F4A_7C15);
+        let spec = fixtures::RandomBatch::new(cases, modes, FIXED_M, 0)
+            .quantities(&[Quantity::Displacement; FIXED_ND])
+            .per_case(false, true)
+            .spec(&mut rng);
+        let state0 = fixtures::sym_vec(&mut rng, cases * modes * 2);
         (spec, state0)
     }
 
     /// Runs chunks of 30 and 70 steps (several time tiles) with random inputs from `state0`.
-    fn run(backend: &SimdBackend, spec: &BatchSpec, state0: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    fn run(backend: &CpuBackend, spec: &BatchSpec, state0: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let mut batch = backend.create_batch(spec).unwrap();
         batch.set_state(state0).unwrap();
         let (b, m, p) = (spec.n_cases, spec.n_inputs, spec.n_outputs());
-        let mut seed = 7u64;
+        let mut rng = fixtures::stream(7);
         let mut outputs = Vec::new();
         for steps in [30, 70] {
-            let u: Vec<f64> = (0..b * (steps + 1) * m)
-                .map(|_| {
-                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
-                    (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-                })
-                .collect();
+            let u = fixtures::sym_vec(&mut rng, b * (steps + 1) * m);
             let mut y = vec![0.0; b * steps * p];
             batch.advance(steps, &u, &mut y).unwrap();
             outputs.extend(y);
@@ -574,7 +530,7 @@ mod tests {
                     continue;
                 }
                 for precision in [Precision::F64, Precision::F32] {
-                    let fast = SimdBackend::with_isa(precision, Some(2), isa).unwrap();
+                    let fast = CpuBackend::with_isa(precision, Some(2), isa).unwrap();
                     let (y, st) = run(&fast, &spec, &state0);
                     let (y_ref, st_ref) = run(&fast.clone().generic_only(), &spec, &state0);
                     assert!(y.iter().any(|v| *v != 0.0) && y.iter().all(|v| v.is_finite()));

@@ -1,22 +1,26 @@
-//! The CPU reference backend: f64, rayon over cases, results independent of the
-//! thread count (each case is advanced by one thread, modes summed in order).
+//! The CPU reference backend (`--backend reference`): f64, rayon over cases, results
+//! independent of the thread count (each case is advanced by one thread, modes summed in
+//! order). Its step, [`modal_step::modal_step`], is the CPU twin of the shader and the reference every
+//! other backend is validated against.
 
 pub mod modal_step;
 
 use rayon::prelude::*;
 
-use self::modal_step::{modal_step, ModeConstants};
+use self::modal_step::modal_step;
+use crate::backend::coef;
+use crate::backend::host::{cpu_model, thread_pool};
 use crate::backend::{check_advance_lengths, Backend, BackendInfo, Batch, BatchSpec, Precision};
 use crate::error::{Error, Result};
 
 /// The CPU reference backend.
 #[derive(Debug, Clone, Default)]
-pub struct CpuBackend {
+pub struct ReferenceBackend {
     /// Worker threads; `None` uses rayon's global pool (all cores).
     pub threads: Option<usize>,
 }
 
-impl CpuBackend {
+impl ReferenceBackend {
     /// A backend on rayon's global pool.
     pub fn new() -> Self {
         Self::default()
@@ -30,33 +34,7 @@ impl CpuBackend {
     }
 }
 
-/// A rayon pool of `threads` workers, or `None` for rayon's global pool (all cores).
-/// Shared by the CPU backends so that `--threads` means the same thing for both.
-pub fn thread_pool(threads: Option<usize>) -> Result<Option<rayon::ThreadPool>> {
-    threads
-        .map(|t| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(t)
-                .build()
-                .map_err(|e| Error::Numerical(format!("cannot start {t} CPU threads: {e}")))
-        })
-        .transpose()
-}
-
-/// Name of this machine's CPU, from /proc/cpuinfo where there is one.
-pub fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|v| v.trim().to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
-}
-
-impl Backend for CpuBackend {
+impl Backend for ReferenceBackend {
     fn info(&self) -> BackendInfo {
         BackendInfo {
             backend: "cpu".into(),
@@ -69,33 +47,24 @@ impl Backend for CpuBackend {
     fn create_batch(&self, spec: &BatchSpec) -> Result<Box<dyn Batch>> {
         spec.validate()?;
         let pool = thread_pool(self.threads)?;
-        let modes = spec
-            .step_coefficients()
-            .into_iter()
-            .zip(spec.omega.iter().zip(&spec.zeta))
-            .map(|(step, (&w, &z))| ModeConstants {
-                step,
-                two_zeta_omega: 2.0 * z * w,
-                omega_sq: w * w,
-            })
-            .collect();
-        Ok(Box::new(CpuBatch {
+        Ok(Box::new(ReferenceBatch {
             spec: spec.clone(),
-            modes,
+            coefs: spec.packed_coefficients(),
             state: vec![[0.0; 2]; spec.n_cases * spec.n_modes],
             pool,
         }))
     }
 }
 
-struct CpuBatch {
+struct ReferenceBatch {
     spec: BatchSpec,
-    modes: Vec<ModeConstants>,
+    /// `[case][mode]`, packed by [`coef::pack`].
+    coefs: Vec<[f64; coef::COUNT]>,
     state: Vec<[f64; 2]>,
     pool: Option<rayon::ThreadPool>,
 }
 
-impl Batch for CpuBatch {
+impl Batch for ReferenceBatch {
     fn spec(&self) -> &BatchSpec {
         &self.spec
     }
@@ -107,7 +76,7 @@ impl Batch for CpuBatch {
         }
         let spec = &self.spec;
         let (n, m, p) = (spec.n_modes, spec.n_inputs, spec.n_outputs());
-        let modes = &self.modes;
+        let coefs = &self.coefs;
         let state = &mut self.state;
         let mut run = || {
             // One output slice per case (empty when the batch has no outputs).
@@ -123,7 +92,7 @@ impl Batch for CpuBatch {
                 .for_each(|(b, (st, out))| {
                     let inp = &inputs[b * (steps + 1) * m..(b + 1) * (steps + 1) * m];
                     modal_step(
-                        &modes[b * n..(b + 1) * n],
+                        &coefs[b * n..(b + 1) * n],
                         st,
                         spec.phi_in.of_case(b, m, n),
                         spec.phi_out.of_case(b, p, n),
