@@ -1,11 +1,11 @@
-//! Helpers shared by the GPU test suites.
+//! Helpers shared by the test suites: the GPU backends (or a skip).
 
 use mmcsim::backend::gpu::GpuBackend;
 use mmcsim::backend::Precision;
 use mmcsim::Error;
 
 /// A GPU backend in `precision`, or `None` (with a message) where there is no usable adapter
-/// and the environment does not require one.
+/// and the environment does not require one (`MMCSIM_REQUIRE_GPU=1` makes it a failure).
 pub fn gpu(precision: Precision) -> Option<GpuBackend> {
     match GpuBackend::new(precision, None) {
         Ok(b) => {
