@@ -63,23 +63,26 @@ struct Tolerances {
 /// f64 backends: the reference, cpu f64, gpu f64. Differences from the truths are rounding
 /// (1.1e-16 per operation) accumulated over the steps, or the O(h^2) of a finite difference.
 const F64: Tolerances = Tolerances {
-    // Rounding accumulated over 2000 steps is ~1e-13.
+    // Rounding accumulated over 2000 steps is ~1e-13 (measured: at most 4.4e-14).
     closed_form: 1e-12,
+    // Measured 1.3e-14 (ZOH constant force over 1000 steps).
     polynomial: 1e-13,
     // Per-step energy bias ~ u (omega h)^2 ~ 4e-21, i.e. ~4e-15 after 1e6 steps; what remains
     // is the unbiased rounding of `q + dq`, a random walk of ~ sqrt(1e6) u ~ 1e-13.
     energy: 1e-12,
-    // The phase error grows like N u omega h ~ 1e-12 rad, and `w t` itself carries ~1e-12.
+    // The phase error grows like N u omega h ~ 1e-12 rad, and `w t` itself carries ~1e-12
+    // (measured 6.4e-13).
     phase: 1e-10,
     linearity: 1e-12,
-    // The CPU backends are bit-identical across chunkings; GPU reductions may fuse.
+    // Every backend measures bit-identical here (the GPU's variant depends on the mode and
+    // row counts only); 1e-15 allows a compiler that fuses differently per dispatch.
     layout: 1e-15,
     hold_agreement: 1e-13,
-    // O(h^2) at 10 Hz, h = 0.1 ms.
+    // O(h^2) at 10 Hz, h = 0.1 ms (measured 5.3e-6).
     derivative: 1e-5,
-    // Another summation order and fused multiply-adds: a few hundred roundings at most, with
-    // margin for the rigid modes' growing displacement.
-    plain_loop: 1e-11,
+    // Another summation order and fused multiply-adds: a few roundings of the largest term
+    // (measured: at most 9.5e-15, the portable kernel).
+    plain_loop: 1e-12,
     round_trip: 0.0,
     transition: 1e-12,
 };
@@ -87,18 +90,30 @@ const F64: Tolerances = Tolerances {
 /// f32 backends: cpu f32, gpu f32. Coefficients (computed in f64), inputs and states round
 /// to 6e-8 relative; the state advances in increment form, so slow modes keep their damping.
 const F32: Tolerances = Tolerances {
+    // Each step rounds q, q' to 6e-8; over 2000 steps measured at most 1.2e-5 (the free
+    // response), 6e-6 (the step response).
     closed_form: 1e-4,
+    // Measured 9.1e-6 over 1000 steps.
     polynomial: 1e-4,
-    energy: 1e-3,
-    phase: 1e-2,
+    // Unbiased rounding of `q + dq`: a random walk of ~ sqrt(1e6) 6e-8 = 6e-5 at worst;
+    // measured 2.4e-7.
+    energy: 1e-5,
+    // Measured 3e-7 rad after the 6283 rad of 10^6 steps (q and q' against cos, sin).
+    phase: 1e-5,
+    // Measured 2.2e-7.
     linearity: 1e-5,
+    // As in f64 the backends measure bit-identical; one f32 rounding of the output allowed.
     layout: 1e-6,
+    // The two holds' G round differently to f32: measured 2.8e-7 (GPU).
     hold_agreement: 1e-5,
-    derivative: 1e-3,
-    // ~1e-5 expected over 320 steps and up to 600 modes; 1e-4 is the specification.
+    // f32 rounding of the outputs divided by 2 h, plus the O(h^2): measured 1.6e-5.
+    derivative: 1e-4,
+    // ~1e-5 expected over 320 steps and up to 600 modes (measured 4.3e-5, the 600-mode
+    // case); 1e-4 is the specification.
     plain_loop: 1e-4,
     // One rounding to f32: 2^-24 relative.
     round_trip: 6e-8,
+    // 300 steps of f32 rounding on O(1) states: measured 3e-6.
     transition: 1e-5,
 };
 
@@ -738,12 +753,12 @@ fn undamped_energy_conserved_over_a_million_steps(u: &Under) {
     check(u, "energy drift over 1e6 steps", drift, u.tol.energy);
     let s = batch.state().unwrap();
     let t = (chunks * chunk) as f64 * dt;
-    check(
-        u,
-        "phase after 1e6 steps",
-        (s[0] - (w * t).cos()).abs(),
-        u.tol.phase,
-    );
+    // At a peak of q the displacement is second order in the phase error; the velocity
+    // `-w sin(w t)` is first order.
+    let phase = (s[0] - (w * t).cos())
+        .abs()
+        .max((s[1] / w + (w * t).sin()).abs());
+    check(u, "phase after 1e6 steps", phase, u.tol.phase);
 }
 
 /// Response to `a u1 + b u2` equals `a y1 + b y2` (only rounding differs), and the same

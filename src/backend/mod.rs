@@ -214,7 +214,8 @@ impl BatchSpec {
 /// What a backend is: shown by `--backend auto`, `validate` and `bench`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct BackendInfo {
-    /// `cpu` or `gpu`.
+    /// `cpu` ([`ReferenceBackend`]), `cpu-simd` ([`CpuBackend`]) or `gpu` (names kept from
+    /// before the types were renamed: study state files and JSON reports record them).
     pub backend: String,
     /// Arithmetic precision.
     pub precision: Precision,
