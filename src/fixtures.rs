@@ -123,7 +123,7 @@ impl RandomBatch {
         }
     }
 
-    /// Draws the batch: frequencies and damping per case and mode by [`Self::mix`], then
+    /// Draws the batch: frequencies and damping per case and mode by the `mix` field, then
     /// the shapes uniform in `(-1, 1)`.
     pub fn spec(&self, rng: &mut Stream) -> BatchSpec {
         let (b, n, m, p) = (self.cases, self.modes, self.inputs, self.quantities.len());

@@ -948,7 +948,12 @@ fn per_case_parameters_match_single_case_runs(u: &Under) {
         let (b, n, m, p) = (spec.n_cases, spec.n_modes, spec.n_inputs, spec.n_outputs());
         let input = fixtures::sym_vec(&mut rng, b * (steps + 1) * m);
         let y = run(u.backend(), &spec, &input, steps, 77);
-        let (truth, _) = plain_loop(&spec, &vec![0.0; 2 * b * n], &[steps], &[input.clone()]);
+        let (truth, _) = plain_loop(
+            &spec,
+            &vec![0.0; 2 * b * n],
+            &[steps],
+            std::slice::from_ref(&input),
+        );
         let err = worst_relative_error(&spec, steps, &truth, &y);
         check(
             u,

@@ -1,10 +1,10 @@
 //! The interface between the host and `shaders/modal_step.wgsl`, defined once.
 //!
-//! * [`bindings!`] lists the shader's bindings once: from that one list come the bind-group
+//! * `bindings!` lists the shader's bindings once: from that one list come the bind-group
 //!   layout ([`layout_entries`]), the buffers of a dispatch by name ([`Bound`], whose
 //!   [`Bound::entries`] puts each buffer at its binding) and the table the tests compare
 //!   with the shader ([`BINDINGS`]).
-//! * [`Params`] is the shader's uniform block, its fields listed once by [`params!`]
+//! * [`Params`] is the shader's uniform block, its fields listed once by `params!`
 //!   (which also gives [`PARAMS_FIELDS`], their names, offsets and sizes).
 //! * The coefficient count and order are [`crate::backend::coef`].
 //!
