@@ -18,7 +18,7 @@
 //!   states `[case][mode][q, q']`, shapes `[row][mode]`.
 //!
 //! ## The backends
-//! * [`reference`]: [`ReferenceBackend`] (`--backend reference`), plain f64, the CPU twin of
+//! * [`reference`](mod@reference): [`ReferenceBackend`] (`--backend reference`), plain f64, the CPU twin of
 //!   the shader and the reference the others are validated against.
 //! * [`simd`]: [`CpuBackend`] (`--backend cpu`), the fast CPU backend, SIMD, f64 or f32.
 //! * [`gpu`]: [`gpu::GpuBackend`] (`--backend gpu`), wgpu/WGSL, f64 or f32.
