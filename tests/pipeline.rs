@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mmcsim::backend::cpu::CpuBackend;
+use mmcsim::backend::ReferenceBackend;
 use mmcsim::backend::{Backend, BatchSpec, Quantity, Shapes};
 use mmcsim::discretize::Hold;
 use mmcsim::io::model_files::{load_model, save_model};
@@ -91,7 +91,7 @@ fn open_loop_jitter(
         ),
         quantities: vec![Quantity::Displacement; los.len()],
     };
-    let mut batch = CpuBackend::new().create_batch(&spec).unwrap();
+    let mut batch = ReferenceBackend::new().create_batch(&spec).unwrap();
     let mut meters: Vec<JitterMeter> = los
         .iter()
         .map(|_| JitterMeter::new(dt, windows).unwrap())
@@ -146,7 +146,7 @@ fn acs_off_flexible_model_runs_open_loop_and_mmc() {
     let sc = Scenario::read(&sc_path).unwrap();
     let (study, case) = from_scenario(&sc, &sc_path).unwrap();
     assert!(study.acs.is_none() && study.rows.gyro.is_none() && study.rows.wheel.is_none());
-    let backend = CpuBackend::new();
+    let backend = ReferenceBackend::new();
     let out = study
         .run(&backend, &[CaseSpec::uncompensated(), case], None)
         .unwrap();
@@ -204,7 +204,7 @@ fn renamed_gyro_and_wheel_dofs_bind_through_bindings() {
     let mmc = "[mmc]\ncompensation = \"mmc\"\npredictor_modes = \"rigid+22\"\nlag_rate = 5.0\n";
     let original = scenario_file(d.path(), &eos_dir().join("model"), mmc);
     let (study, case) = from_scenario(&Scenario::read(&original).unwrap(), &original).unwrap();
-    let want = study.run(&CpuBackend::new(), &[case], None).unwrap();
+    let want = study.run(&ReferenceBackend::new(), &[case], None).unwrap();
     let bound = scenario_file(
         d.path(),
         &renamed,
@@ -213,7 +213,7 @@ fn renamed_gyro_and_wheel_dofs_bind_through_bindings() {
         ),
     );
     let (study, case) = from_scenario(&Scenario::read(&bound).unwrap(), &bound).unwrap();
-    let got = study.run(&CpuBackend::new(), &[case], None).unwrap();
+    let got = study.run(&ReferenceBackend::new(), &[case], None).unwrap();
     assert_eq!(got[0].jitter, want[0].jitter);
     // Left at the EOS names, the gyro binding does not resolve.
     let unbound = scenario_file(d.path(), &renamed, mmc);

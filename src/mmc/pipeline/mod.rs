@@ -149,7 +149,7 @@ pub fn predictor_backend_for(
     threads: Option<usize>,
 ) -> Option<Box<dyn Backend>> {
     (truth.info().precision == crate::backend::Precision::F32).then(|| {
-        Box::new(crate::backend::simd::SimdBackend::new(
+        Box::new(crate::backend::CpuBackend::new(
             crate::backend::Precision::F64,
             threads,
         )) as Box<dyn Backend>
