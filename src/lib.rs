@@ -21,9 +21,11 @@ pub mod io;
 pub mod jitter;
 pub mod mmc;
 pub mod model;
+pub mod progress;
 pub mod scenario;
 pub mod sim;
 pub mod study;
+pub mod validate;
 
 pub use error::{Error, Result};
 

@@ -18,11 +18,11 @@ use std::process::{Command, Output};
 use mmcsim::backend::cpu::CpuBackend;
 use mmcsim::backend::gpu::GpuBackend;
 use mmcsim::backend::{Backend, Precision};
-use mmcsim::cli::validate::{
-    shorten, validate_study, validation_cases, Comparison, Tolerances, CASE_SCALE_STEP,
-};
 use mmcsim::mmc::pipeline::{from_scenario, CaseSpec, Study};
 use mmcsim::scenario::{Compensation, Scenario};
+use mmcsim::validate::{
+    shorten, validate_study, validation_cases, Comparison, Tolerances, CASE_SCALE_STEP,
+};
 
 fn scenario_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -1,13 +1,16 @@
 //! Progress reporting for long runs: a bar with rate and ETA on a terminal, plain
-//! periodic lines otherwise (CI logs, pipes), nothing for short runs.
+//! periodic lines otherwise (CI logs, pipes), nothing for short runs. The command line's
+//! implementation of the library's [`crate::progress::Progress`].
 
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use crate::progress::{Progress, Reporter};
+
 /// A progress reporter on stderr.
-pub struct Progress {
+pub struct Bar {
     bar: Option<ProgressBar>,
     plain: Option<std::cell::Cell<Instant>>,
     start: Instant,
@@ -20,7 +23,7 @@ const QUIET_BELOW: u64 = 200_000;
 /// Interval of the plain lines.
 const PLAIN_EVERY: Duration = Duration::from_secs(10);
 
-impl Progress {
+impl Bar {
     /// A reporter for `total` units of work named `unit` (e.g. "steps", "cases").
     pub fn new(total: u64, unit: &'static str) -> Self {
         let start = Instant::now();
@@ -49,9 +52,10 @@ impl Progress {
             unit,
         }
     }
+}
 
-    /// Reports `done` units finished.
-    pub fn set(&self, done: u64) {
+impl Progress for Bar {
+    fn set(&self, done: u64) {
         if let Some(bar) = &self.bar {
             bar.set_position(done);
         } else if let Some(last) = &self.plain {
@@ -72,10 +76,14 @@ impl Progress {
         }
     }
 
-    /// Ends the report.
-    pub fn finish(&self) {
+    fn finish(&self) {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
         }
     }
+}
+
+/// A [`Reporter`] whose reports are [`Bar`]s on stderr.
+pub fn reporter() -> Reporter {
+    Reporter::new(|total, unit| Box::new(Bar::new(total, unit)))
 }

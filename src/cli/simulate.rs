@@ -150,7 +150,8 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         HoldArg::Foh => 1,
         HoldArg::Zoh => 0,
     };
-    let progress = crate::cli::progress::Progress::new(steps as u64, "steps");
+    let progress: &dyn crate::progress::Progress =
+        &crate::cli::progress::Bar::new(steps as u64, "steps");
     let mut corrected = vec![0.0; p];
     run_open_loop(
         batch.as_mut(),

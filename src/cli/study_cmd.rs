@@ -84,7 +84,7 @@ pub fn study(a: &StudyArgs) -> Result<()> {
         batch: a.batch,
         memory_bytes,
         requirements: reqs,
-        progress: true,
+        progress: super::progress::reporter(),
     };
     let range = shard.range(plan.n_cases);
     eprintln!(

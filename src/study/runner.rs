@@ -131,8 +131,8 @@ pub struct RunOptions {
     pub memory_bytes: Option<u64>,
     /// Requirements whose probability the summary gives.
     pub requirements: Vec<Requirement>,
-    /// Report progress on stderr.
-    pub progress: bool,
+    /// Reports progress in cases (the default reports nothing; the CLI draws a bar on stderr).
+    pub progress: crate::progress::Reporter,
 }
 
 /// What a run did.
@@ -561,8 +561,8 @@ pub fn run_study(plan: &Plan, backend: &dyn Backend, opts: &RunOptions) -> Resul
     let batch = batch_size(plan, opts);
     let total = range.end - range.start;
     let todo: u64 = pending.iter().map(|r| r.end - r.start).sum();
-    let progress = if opts.progress && todo > 0 {
-        Some(crate::cli::progress::Progress::new(total, "cases"))
+    let progress = if opts.progress.is_some() && todo > 0 {
+        Some(opts.progress.start(total, "cases"))
     } else {
         None
     };
