@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
 use crate::io::plot::{line_plot, Series};
-use crate::mmc::reproduce::{format_tables, reproduce, Options, Record};
+use crate::mmc::reproduce::{format_tables, reproduce, Options, Record, Reproduction};
 
 use super::run::BackendArgs;
 
@@ -26,10 +26,15 @@ pub struct ReproduceArgs {
     pub backend: BackendArgs,
 }
 
+/// `mmcsim reproduce`.
 pub fn run(a: &ReproduceArgs) -> Result<()> {
     let backend = a.backend.open()?;
     let t0 = std::time::Instant::now();
-    let records = reproduce(&a.scenarios, backend.as_ref(), &Options { quick: a.quick })?;
+    let Reproduction { records, batches } =
+        reproduce(&a.scenarios, backend.as_ref(), &Options { quick: a.quick })?;
+    for b in &batches {
+        eprintln!("  {} cases of `{}` in {:.1} s", b.cases, b.study, b.seconds);
+    }
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
     let text = format_tables(&records);
     write_atomic(&a.out.join("reproduce.txt"), text.as_bytes())?;

@@ -127,252 +127,287 @@ fn load(dir: &Path, file: &str, opt: &Options) -> Result<(Study, CaseSpec, Scena
     Ok((study, case, sc))
 }
 
+/// How long one study's batch took (the command line reports these).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BatchTime {
+    /// The study's name (its scenario's `name`).
+    pub study: String,
+    /// Cases in the batch.
+    pub cases: usize,
+    /// Wall time, s.
+    pub seconds: f64,
+}
+
+/// What [`reproduce`] returns: the numbers and how long each batch took.
+#[derive(Debug, Clone)]
+pub struct Reproduction {
+    /// Every number, in the order of `reproduce.json`.
+    pub records: Vec<Record>,
+    /// One per batch, in the order they ran.
+    pub batches: Vec<BatchTime>,
+}
+
+/// Runs `plan` as one batch of `study`; appends the outcomes to `out` and returns the time.
 fn run_planned(
     study: &Study,
     backend: &dyn Backend,
     plan: Vec<Planned>,
     out: &mut Vec<(Planned, CaseOutcome)>,
-) -> Result<()> {
+) -> Result<BatchTime> {
     let cases: Vec<CaseSpec> = plan.iter().map(|p| p.case.clone()).collect();
     let t0 = std::time::Instant::now();
     let res = study.run(backend, &cases, None)?;
-    eprintln!(
-        "  {} cases of `{}` in {:.1} s",
-        cases.len(),
-        study.name,
-        t0.elapsed().as_secs_f64()
-    );
+    let time = BatchTime {
+        study: study.name.clone(),
+        cases: cases.len(),
+        seconds: t0.elapsed().as_secs_f64(),
+    };
     out.extend(plan.into_iter().zip(res));
-    Ok(())
+    Ok(time)
 }
 
-/// Runs every study; returns the records.
-pub fn reproduce(dir: &Path, backend: &dyn Backend, opt: &Options) -> Result<Vec<Record>> {
-    let mut done: Vec<(Planned, CaseOutcome)> = Vec::new();
-    let ks: &[f64] = if opt.quick {
-        &[2.0, 10.0]
-    } else {
-        &[2.0, 5.0, 10.0, 20.0, 50.0]
-    };
-    let label = |k: f64| format!("{k}x");
-    // ---- MODIS-T: predictor table, inertia, feedback, frequency, damping
-    let (study, base, _) = load(dir, "modis_t.toml", opt)?;
-    let unc = CaseSpec::uncompensated();
-    let mut plan = vec![Planned {
-        study: "modis_t",
-        row: "uncompensated".into(),
-        case: unc.clone(),
-    }];
-    for m in ["rigid", "rigid+22", "all"] {
-        plan.push(Planned {
-            study: "modis_t",
-            row: m.into(),
-            case: mmc(&study, m, &base)?,
-        });
-    }
-    let b22 = mmc(&study, "rigid+22", &base)?;
-    plan.push(Planned {
-        study: "inertia_modis_t",
-        row: "baseline".into(),
-        case: b22.clone(),
-    });
-    for &k in ks {
-        // The report's numbers: the command scales with the inertia, the mirror keeps the baseline.
-        plan.push(Planned {
-            study: "inertia_modis_t",
-            row: label(k),
-            case: CaseSpec {
-                assumed_inertia_factor: k,
-                ..b22.clone()
+/// The swept values of a reproduction (fewer in quick mode).
+struct Sweeps {
+    /// Mirror inertia factors.
+    inertia: &'static [f64],
+    /// Predictor / true frequency of the compensated modes.
+    freq: Vec<f64>,
+    /// Damping ratios of the damping studies.
+    damp: Vec<f64>,
+    /// Frequency factors of the damping study.
+    damp_freq: Vec<f64>,
+    /// True damping ratios of the damping-mismatch study.
+    truth_damp: Vec<f64>,
+    /// Lag rates, 1/s (time constants 2 s .. 67 ms).
+    lag: Vec<f64>,
+}
+
+impl Sweeps {
+    fn new(quick: bool) -> Self {
+        Self {
+            inertia: if quick {
+                &[2.0, 10.0]
+            } else {
+                &[2.0, 5.0, 10.0, 20.0, 50.0]
             },
-        });
-        // A consistent model: mirror and command both k times the baseline.
-        plan.push(Planned {
-            study: "inertia_modis_t_consistent",
-            row: label(k),
-            case: CaseSpec {
+            freq: sweep(
+                quick,
+                &[0.9, 0.95, 0.98, 0.99, 1.0, 1.01, 1.02, 1.05, 1.1],
+                &[0.9, 1.0, 1.1],
+            ),
+            damp: sweep(quick, &[0.0015, 0.005, 0.015, 0.03], &[0.0015, 0.03]),
+            damp_freq: sweep(quick, &[0.9, 0.95, 1.0, 1.05, 1.1], &[0.9, 1.0]),
+            truth_damp: sweep(quick, &[0.0015, 0.005, 0.015], &[0.0015]),
+            lag: sweep(quick, &[0.5, 1.0, 2.0, 5.0, 10.0, 15.0], &[0.5, 15.0]),
+        }
+    }
+}
+
+/// The predictor set of the AMSU studies.
+const AMSU_FIVE: &str = "rigid+22,42,150,153,155";
+
+/// A row's label for inertia factor `k`.
+fn inertia_label(k: f64) -> String {
+    format!("{k}x")
+}
+
+/// `study`'s table row `row`.
+fn planned(study: &'static str, row: impl Into<String>, case: CaseSpec) -> Planned {
+    Planned {
+        study,
+        row: row.into(),
+        case,
+    }
+}
+
+/// The uncompensated row and the MMC rows of `modes` of predictor table `name`.
+fn predictor_table(
+    name: &'static str,
+    study: &Study,
+    base: &CaseSpec,
+    modes: &[&str],
+) -> Result<Vec<Planned>> {
+    let mut plan = vec![planned(name, "uncompensated", CaseSpec::uncompensated())];
+    for m in modes {
+        plan.push(planned(name, *m, mmc(study, m, base)?));
+    }
+    Ok(plan)
+}
+
+/// An inertia study around `baseline`: the report's numbers (the command scales with the
+/// inertia, the mirror keeps the baseline) in `name`, a consistent model (mirror and command
+/// both `k` times the baseline) in `consistent`.
+fn inertia_study(
+    name: &'static str,
+    consistent: &'static str,
+    baseline: &CaseSpec,
+    ks: &[f64],
+) -> Vec<Planned> {
+    let mut plan = vec![planned(name, "baseline", baseline.clone())];
+    for &k in ks {
+        plan.push(planned(
+            name,
+            inertia_label(k),
+            CaseSpec {
+                assumed_inertia_factor: k,
+                ..baseline.clone()
+            },
+        ));
+        plan.push(planned(
+            consistent,
+            inertia_label(k),
+            CaseSpec {
                 inertia_factor: k,
                 assumed_inertia_factor: k,
-                ..b22.clone()
+                ..baseline.clone()
             },
-        });
+        ));
     }
-    plan.push(Planned {
-        study: "feedback",
-        row: "uncompensated".into(),
-        case: unc.clone(),
-    });
-    plan.push(Planned {
-        study: "feedback",
-        row: "mmc_lag10".into(),
-        case: CaseSpec {
+    plan
+}
+
+/// `study` rows, one per factor of `freq`, that scale the predicted frequency of `modes`
+/// (0-based) of `baseline`.
+fn frequency_study(
+    study: &'static str,
+    baseline: &CaseSpec,
+    modes: &[usize],
+    freq: &[f64],
+) -> Vec<Planned> {
+    freq.iter()
+        .map(|&f| {
+            let mut c = baseline.clone();
+            c.predictor_frequency_factor = modes.iter().map(|&m| (m, f)).collect();
+            planned(study, format!("{f}"), c)
+        })
+        .collect()
+}
+
+/// MODIS-T: predictor table, inertia, feedback, frequency, damping.
+fn plan_modis_t(study: &Study, base: &CaseSpec, sw: &Sweeps) -> Result<Vec<Planned>> {
+    let unc = CaseSpec::uncompensated();
+    let mut plan = predictor_table("modis_t", study, base, &["rigid", "rigid+22", "all"])?;
+    let b22 = mmc(study, "rigid+22", base)?;
+    plan.extend(inertia_study(
+        "inertia_modis_t",
+        "inertia_modis_t_consistent",
+        &b22,
+        sw.inertia,
+    ));
+    plan.push(planned("feedback", "uncompensated", unc.clone()));
+    plan.push(planned(
+        "feedback",
+        "mmc_lag10",
+        CaseSpec {
             lag_rate: Some(10.0),
             ..b22.clone()
         },
-    });
-    plan.push(Planned {
-        study: "feedback",
-        row: "navbase_feedback".into(),
-        case: CaseSpec {
+    ));
+    plan.push(planned(
+        "feedback",
+        "navbase_feedback",
+        CaseSpec {
             compensation: Compensation::NavbaseFeedback,
             lag_rate: Some(10.0),
-            ..unc.clone()
+            ..unc
         },
-    });
+    ));
+    // Mode 22 of the report, 0-based.
     let m22 = 21usize;
-    let freq = sweep(
-        opt.quick,
-        &[0.9, 0.95, 0.98, 0.99, 1.0, 1.01, 1.02, 1.05, 1.1],
-        &[0.9, 1.0, 1.1],
-    );
-    for &f in &freq {
-        let mut c = b22.clone();
-        c.predictor_frequency_factor = BTreeMap::from([(m22, f)]);
-        plan.push(Planned {
-            study: "freq_modis_t",
-            row: format!("{f}"),
-            case: c,
-        });
-    }
-    let damp = sweep(opt.quick, &[0.0015, 0.005, 0.015, 0.03], &[0.0015, 0.03]);
-    let dfreq = sweep(opt.quick, &[0.9, 0.95, 1.0, 1.05, 1.1], &[0.9, 1.0]);
-    for &z in &damp {
-        for &f in &dfreq {
+    plan.extend(frequency_study("freq_modis_t", &b22, &[m22], &sw.freq));
+    for &z in &sw.damp {
+        for &f in &sw.damp_freq {
             let mut c = CaseSpec {
                 truth_damping: Some(z),
                 predictor_damping: Some(z),
                 ..b22.clone()
             };
             c.predictor_frequency_factor = BTreeMap::from([(m22, f)]);
-            plan.push(Planned {
-                study: "damping_modis_t",
-                row: format!("zeta={z},freq={f}"),
-                case: c,
-            });
+            plan.push(planned("damping_modis_t", format!("zeta={z},freq={f}"), c));
         }
     }
-    let truth_z = sweep(opt.quick, &[0.0015, 0.005, 0.015], &[0.0015]);
-    for &zt in &truth_z {
-        for &zp in &damp {
+    for &zt in &sw.truth_damp {
+        for &zp in &sw.damp {
             let c = CaseSpec {
                 truth_damping: Some(zt),
                 predictor_damping: Some(zp),
                 ..b22.clone()
             };
-            plan.push(Planned {
-                study: "damping_mismatch",
-                row: format!("truth={zt},predictor={zp}"),
-                case: c,
-            });
+            plan.push(planned(
+                "damping_mismatch",
+                format!("truth={zt},predictor={zp}"),
+                c,
+            ));
         }
     }
-    run_planned(&study, backend, plan, &mut done)?;
-    // ---- AMSU: predictor table, inertia, lag, frequency
-    let (study, base, _) = load(dir, "amsu.toml", opt)?;
-    let five = "rigid+22,42,150,153,155";
-    let mut plan = vec![Planned {
-        study: "amsu",
-        row: "uncompensated".into(),
-        case: unc.clone(),
-    }];
-    for m in ["rigid", five, "all"] {
-        plan.push(Planned {
-            study: "amsu",
-            row: m.into(),
-            case: mmc(&study, m, &base)?,
-        });
-    }
-    let b5 = mmc(&study, five, &base)?;
-    plan.push(Planned {
-        study: "inertia_amsu",
-        row: "baseline".into(),
-        case: b5.clone(),
-    });
-    for &k in ks {
-        plan.push(Planned {
-            study: "inertia_amsu",
-            row: label(k),
-            case: CaseSpec {
-                assumed_inertia_factor: k,
-                ..b5.clone()
-            },
-        });
-        plan.push(Planned {
-            study: "inertia_amsu_consistent",
-            row: label(k),
-            case: CaseSpec {
-                inertia_factor: k,
-                assumed_inertia_factor: k,
-                ..b5.clone()
-            },
-        });
-    }
-    // Lag time constant 2 s .. 67 ms: rates 0.5 .. 15 1/s.
-    for &a in &sweep(opt.quick, &[0.5, 1.0, 2.0, 5.0, 10.0, 15.0], &[0.5, 15.0]) {
-        plan.push(Planned {
-            study: "lag_amsu",
-            row: format!("{a}"),
-            case: CaseSpec {
+    Ok(plan)
+}
+
+/// AMSU: predictor table, inertia, lag, frequency.
+fn plan_amsu(study: &Study, base: &CaseSpec, sw: &Sweeps) -> Result<Vec<Planned>> {
+    let mut plan = predictor_table("amsu", study, base, &["rigid", AMSU_FIVE, "all"])?;
+    let b5 = mmc(study, AMSU_FIVE, base)?;
+    plan.extend(inertia_study(
+        "inertia_amsu",
+        "inertia_amsu_consistent",
+        &b5,
+        sw.inertia,
+    ));
+    for &a in &sw.lag {
+        plan.push(planned(
+            "lag_amsu",
+            format!("{a}"),
+            CaseSpec {
                 lag_rate: Some(a),
                 ..b5.clone()
             },
-        });
+        ));
     }
-    for &f in &freq {
-        let mut c = b5.clone();
-        c.predictor_frequency_factor = [21usize, 41, 149, 152, 154]
-            .iter()
-            .map(|&m| (m, f))
-            .collect();
-        plan.push(Planned {
-            study: "freq_amsu",
-            row: format!("{f}"),
-            case: c,
-        });
-    }
-    run_planned(&study, backend, plan, &mut done)?;
-    // ---- MLS
-    let (study, base, _) = load(dir, "mls.toml", opt)?;
-    let mut plan = vec![Planned {
-        study: "mls",
-        row: "uncompensated".into(),
-        case: unc.clone(),
-    }];
-    for m in ["rigid", "rigid+22", "all"] {
-        plan.push(Planned {
-            study: "mls",
-            row: m.into(),
-            case: mmc(&study, m, &base)?,
-        });
-    }
-    plan.push(Planned {
-        study: "mls",
-        row: "all_no_lag".into(),
-        case: CaseSpec {
-            lag_rate: None,
-            ..mmc(&study, "all", &base)?
-        },
-    });
-    run_planned(&study, backend, plan, &mut done)?;
-    // ---- Multiple disturbances: AMSU + MODIS-T together
-    let (study, base, _) = load(dir, "multiple.toml", opt)?;
-    let both = mmc(&study, five, &base)?;
-    let plan = vec![
-        Planned {
-            study: "multiple",
-            row: "amsu+modis_t_uncompensated".into(),
-            case: unc.clone(),
-        },
-        Planned {
-            study: "multiple",
-            row: "amsu+modis_t_compensated".into(),
-            case: both,
-        },
-    ];
-    run_planned(&study, backend, plan, &mut done)?;
+    // Modes 22, 42, 150, 153, 155 of the report, 0-based.
+    plan.extend(frequency_study(
+        "freq_amsu",
+        &b5,
+        &[21, 41, 149, 152, 154],
+        &sw.freq,
+    ));
+    Ok(plan)
+}
 
+/// MLS: predictor table and the predictor without lag.
+fn plan_mls(study: &Study, base: &CaseSpec) -> Result<Vec<Planned>> {
+    let mut plan = predictor_table("mls", study, base, &["rigid", "rigid+22", "all"])?;
+    plan.push(planned(
+        "mls",
+        "all_no_lag",
+        CaseSpec {
+            lag_rate: None,
+            ..mmc(study, "all", base)?
+        },
+    ));
+    Ok(plan)
+}
+
+/// Multiple disturbances: AMSU + MODIS-T together.
+fn plan_multiple(study: &Study, base: &CaseSpec) -> Result<Vec<Planned>> {
+    Ok(vec![
+        planned(
+            "multiple",
+            "amsu+modis_t_uncompensated",
+            CaseSpec::uncompensated(),
+        ),
+        planned(
+            "multiple",
+            "amsu+modis_t_compensated",
+            mmc(study, AMSU_FIVE, base)?,
+        ),
+    ])
+}
+
+/// The records of the outcomes: one per case and window (CERES roll, the first axis), with
+/// the report's value where the window is one of the report's.
+fn records_of(done: &[(Planned, CaseOutcome)]) -> Vec<Record> {
     let mut records = Vec::new();
-    for (p, o) in &done {
+    for (p, o) in done {
         for (w, j) in o.jitter[0].iter().enumerate() {
             records.push(Record {
                 study: p.study.to_string(),
@@ -387,11 +422,16 @@ pub fn reproduce(dir: &Path, backend: &dyn Backend, opt: &Options) -> Result<Vec
             });
         }
     }
-    // The multiple-disturbance bars put the single-disturbance rows beside the combined ones.
+    records
+}
+
+/// The multiple-disturbance bars put the single-disturbance rows beside the combined ones:
+/// copies of those rows under study `multiple`, appended.
+fn add_multiple_bars(records: &mut Vec<Record>) {
     for (src, row, new_row) in [
         ("amsu", "uncompensated", "amsu_uncompensated"),
         ("modis_t", "uncompensated", "modis_t_uncompensated"),
-        ("amsu", five, "amsu_compensated"),
+        ("amsu", AMSU_FIVE, "amsu_compensated"),
         ("modis_t", "rigid+22", "modis_t_compensated"),
     ] {
         let extra: Vec<Record> = records
@@ -406,7 +446,29 @@ pub fn reproduce(dir: &Path, backend: &dyn Backend, opt: &Options) -> Result<Vec
             .collect();
         records.extend(extra);
     }
-    Ok(records)
+}
+
+/// Runs every study (one batch each: MODIS-T, AMSU, MLS, multiple); returns the records and
+/// the batches' times.
+pub fn reproduce(dir: &Path, backend: &dyn Backend, opt: &Options) -> Result<Reproduction> {
+    let sw = Sweeps::new(opt.quick);
+    let mut done: Vec<(Planned, CaseOutcome)> = Vec::new();
+    let mut batches = Vec::new();
+    let (study, base, _) = load(dir, "modis_t.toml", opt)?;
+    let plan = plan_modis_t(&study, &base, &sw)?;
+    batches.push(run_planned(&study, backend, plan, &mut done)?);
+    let (study, base, _) = load(dir, "amsu.toml", opt)?;
+    let plan = plan_amsu(&study, &base, &sw)?;
+    batches.push(run_planned(&study, backend, plan, &mut done)?);
+    let (study, base, _) = load(dir, "mls.toml", opt)?;
+    let plan = plan_mls(&study, &base)?;
+    batches.push(run_planned(&study, backend, plan, &mut done)?);
+    let (study, base, _) = load(dir, "multiple.toml", opt)?;
+    let plan = plan_multiple(&study, &base)?;
+    batches.push(run_planned(&study, backend, plan, &mut done)?);
+    let mut records = records_of(&done);
+    add_multiple_bars(&mut records);
+    Ok(Reproduction { records, batches })
 }
 
 /// The tables as text, in the report's layout, ours beside the report's.
