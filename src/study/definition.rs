@@ -847,249 +847,336 @@ fn model_digest(m: &ModalModel) -> String {
     h.hex()
 }
 
+/// What parameter targets resolve against: the base study's truth model, its locked modes
+/// and the number of disturbances.
+struct Resolve<'a> {
+    /// The truth model.
+    model: &'a ModalModel,
+    /// Modes the gimbal lock holds.
+    locked: &'a [usize],
+    /// Disturbances of the scenario.
+    n_disturbances: usize,
+}
+
+/// The base scenario of a study file (a path relative to it or an inline table), with the
+/// file's `dt`, `duration` and `windows` applied and checked; and the path its relative
+/// paths resolve against.
+fn base_scenario(file: &StudyFile, path: &Path, place: &str) -> Result<(Scenario, PathBuf)> {
+    let base_dir = path.parent().unwrap_or(Path::new("."));
+    let (mut scenario, scenario_path): (Scenario, PathBuf) = match &file.scenario {
+        toml::Value::String(p) => {
+            let sp = base_dir.join(p);
+            (Scenario::read(&sp)?, sp)
+        }
+        toml::Value::Table(t) => {
+            let sc: Scenario = toml::Value::Table(t.clone()).try_into().map_err(|e| {
+                Error::input(
+                    format!("{place}: scenario"),
+                    format!("{e}").trim().to_string(),
+                )
+            })?;
+            (sc, path.to_path_buf())
+        }
+        _ => {
+            return Err(Error::input(
+                format!("{place}: scenario"),
+                "must be a scenario file path or an inline [scenario] table",
+            ))
+        }
+    };
+    if let Some(dt) = file.dt {
+        scenario.dt = dt;
+    }
+    if let Some(d) = file.duration {
+        scenario.duration = d;
+    }
+    if let Some(w) = &file.windows {
+        scenario.windows = w.clone();
+    }
+    scenario.validate(&scenario_path)?;
+    Ok((scenario, scenario_path))
+}
+
+/// The confidence level is in (0, 1) and there are at least 10 bootstrap resamples.
+fn check_statistics(s: &StudySection, place: &str) -> Result<()> {
+    if !(s.confidence > 0.0 && s.confidence < 1.0) {
+        return Err(Error::input(
+            format!("{place}: study.confidence"),
+            format!("must be in (0, 1), got {}", s.confidence),
+        ));
+    }
+    if s.bootstrap < 10 {
+        return Err(Error::input(
+            format!("{place}: study.bootstrap"),
+            format!("needs at least 10 resamples, got {}", s.bootstrap),
+        ));
+    }
+    Ok(())
+}
+
+/// The kind of study and its parameters: sweep axes or Monte Carlo parameters (exactly one
+/// of them).
+fn resolve_params(s: &StudySection, r: &Resolve, place: &str) -> Result<(Kind, Vec<Param>)> {
+    match (s.sweep.is_empty(), &s.monte_carlo) {
+        (false, Some(_)) => Err(Error::input(
+            format!("{place}: study"),
+            "has both sweep axes and a monte_carlo table: one study per file",
+        )),
+        (true, None) => Err(Error::input(
+            format!("{place}: study"),
+            "defines no study: add [[study.sweep]] axes or a [study.monte_carlo] table",
+        )),
+        (false, None) => Ok((Kind::Sweep, sweep_params(&s.sweep, r, place)?)),
+        (true, Some(mc)) => {
+            let params = monte_carlo_params(mc, r, place)?;
+            let kind = Kind::MonteCarlo {
+                n: mc.n,
+                seed: mc.seed,
+                sampling: mc.sampling,
+                sensitivity: mc.sensitivity,
+            };
+            Ok((kind, params))
+        }
+    }
+}
+
+/// The parameters of the sweep axes, each with its values.
+fn sweep_params(axes: &[SweepAxis], r: &Resolve, place: &str) -> Result<Vec<Param>> {
+    let mut params = Vec::new();
+    for (i, axis) in axes.iter().enumerate() {
+        let p = format!("{place}: study.sweep[{i}]");
+        let (label, target) =
+            parse_target(&axis.target, None, r.model, r.locked, r.n_disturbances, &p)?;
+        let values = sweep_values(axis, &target, r.model, &p)?;
+        params.push(Param {
+            columns: vec![label.clone()],
+            column_modes: Vec::new(),
+            label,
+            target,
+            source: Source::Sweep(values),
+        });
+    }
+    Ok(params)
+}
+
+/// The uncertain parameters of `[study.monte_carlo]`.
+fn monte_carlo_params(mc: &MonteCarloDef, r: &Resolve, place: &str) -> Result<Vec<Param>> {
+    let p0 = format!("{place}: study.monte_carlo");
+    if mc.n == 0 {
+        return Err(Error::input(format!("{p0}.n"), "must be at least 1"));
+    }
+    if mc.parameter.is_empty() {
+        return Err(Error::input(
+            format!("{p0}.parameter"),
+            "a Monte Carlo study needs at least one [[study.monte_carlo.parameter]]",
+        ));
+    }
+    mc.parameter
+        .iter()
+        .enumerate()
+        .map(|(i, mp)| monte_carlo_param(mp, mc.perturb, r, &format!("{p0}.parameter[{i}]")))
+        .collect()
+}
+
+/// One uncertain parameter (`p` names it in errors): its target, its distribution, which must
+/// stay in the target's domain over 6 sigma, and its columns (one per mode for `per_mode`).
+fn monte_carlo_param(
+    mp: &McParameter,
+    perturb: Option<Which>,
+    r: &Resolve,
+    p: &str,
+) -> Result<Param> {
+    let (label, target) =
+        parse_target(&mp.target, perturb, r.model, r.locked, r.n_disturbances, p)?;
+    let domain = target.domain();
+    if domain == Domain::Text {
+        return Err(Error::input(
+            format!("{p}.parameter"),
+            format!("`{}` takes strings: sweep it instead", mp.target.parameter),
+        ));
+    }
+    let dist = distribution(mp, p)?;
+    let (lo, hi) = dist.practical_range();
+    if !domain.check(lo) || !domain.check(hi) {
+        return Err(Error::input(
+            p.to_string(),
+            format!(
+                "the distribution reaches [{}, {}] (6 sigma), but `{}` must be {}: use truncated_normal, uniform or lognormal",
+                fmt_num(lo), fmt_num(hi), mp.target.parameter, domain.words()
+            ),
+        ));
+    }
+    let mode_list = match &target {
+        Target::Frequency { modes, .. } => Some(modes.clone()),
+        Target::Damping { modes, .. } => modes.clone(),
+        _ => None,
+    };
+    let (columns, column_modes) = if mp.per_mode {
+        let ms = mode_list.ok_or_else(|| {
+            Error::input(
+                format!("{p}.per_mode"),
+                "per_mode needs a mode selection (modes = ...)",
+            )
+        })?;
+        let base_name = label.split('[').next().unwrap_or(&label).to_string();
+        (
+            ms.iter()
+                .map(|m| format!("{base_name}[m{}]", m + 1))
+                .collect(),
+            ms,
+        )
+    } else {
+        (vec![label.clone()], Vec::new())
+    };
+    Ok(Param {
+        label,
+        target,
+        source: Source::Random {
+            dist,
+            per_mode: mp.per_mode,
+        },
+        columns,
+        column_modes,
+    })
+}
+
+/// Column names must be unique (two parameters on one column would race).
+fn check_unique_columns(params: &[Param], place: &str) -> Result<()> {
+    let mut seen = std::collections::BTreeSet::new();
+    for p in params {
+        for c in &p.columns {
+            if !seen.insert(c.clone()) {
+                return Err(Error::input(
+                    format!("{place}: study"),
+                    format!("parameter column `{c}` is defined twice"),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A predictor-only frequency factor must touch a predictor mode (unless the predictor modes
+/// are swept, or the base case does not compensate with MMC).
+fn check_predictor_frequencies(
+    params: &[Param],
+    base_case: &CaseSpec,
+    scenario: &Scenario,
+    place: &str,
+) -> Result<()> {
+    let swept_modes = params.iter().any(|p| p.target == Target::PredictorModes);
+    for p in params {
+        if let Target::Frequency {
+            model: Which::Predictor,
+            modes,
+        } = &p.target
+        {
+            if !swept_modes
+                && base_case.compensation == Compensation::Mmc
+                && !modes.iter().any(|m| base_case.predictor_modes.contains(m))
+            {
+                return Err(Error::input(
+                    format!("{place}: study"),
+                    format!(
+                        "`{}` changes no mode of the predictor ({})",
+                        p.label, scenario.mmc.predictor_modes
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The number of cases (the grid's size, the Monte Carlo samples, or `n (k + 2)` for a
+/// Saltelli design over `k` parameters) and the sampling design of a Monte Carlo study.
+fn case_count(kind: &Kind, params: &[Param], place: &str) -> Result<(u64, Option<Design>)> {
+    let dims: usize = params.iter().map(|p| p.columns.len()).sum();
+    Ok(match kind {
+        Kind::Sweep => {
+            let mut n: u64 = 1;
+            for p in params {
+                if let Source::Sweep(v) = &p.source {
+                    n = n.checked_mul(v.len() as u64).ok_or_else(|| {
+                        Error::input(format!("{place}: study.sweep"), "too many grid points")
+                    })?;
+                }
+            }
+            (n, None)
+        }
+        Kind::MonteCarlo {
+            n,
+            seed,
+            sampling,
+            sensitivity,
+        } => {
+            let (cases, ddims) = if *sensitivity == SensitivityKind::Sobol {
+                let k = params.len() as u64;
+                (n.checked_mul(k + 2), 2 * dims)
+            } else {
+                (Some(*n), dims)
+            };
+            let cases = cases.ok_or_else(|| {
+                Error::input(format!("{place}: study.monte_carlo.n"), "too many cases")
+            })?;
+            (cases, Some(Design::new(*sampling, *n, ddims, *seed)?))
+        }
+    })
+}
+
+/// The canonical definition and its SHA-256: the study section, the resolved base scenario
+/// (the record overrides applied), and the model's digest.
+fn canonical_definition(
+    name: &str,
+    scenario: &Scenario,
+    study: &StudySection,
+    model: &ModalModel,
+) -> (serde_json::Value, String) {
+    let canonical = serde_json::json!({
+        "format": "mmcsim-study-definition-1",
+        "name": name,
+        "scenario": scenario,
+        "study": study,
+        "model_sha256": model_digest(model),
+    });
+    let hash = {
+        let mut h = Sha256::new();
+        h.update(serde_json::to_string(&canonical).expect("json").as_bytes());
+        h.hex()
+    };
+    (canonical, hash)
+}
+
 impl Plan {
     /// Reads and resolves a study file. Every error is an input error naming the file and field.
+    ///
+    /// The steps: the base scenario (with the file's record overrides); the statistics
+    /// options; the base study; the parameters (sweep axes or Monte Carlo parameters) and
+    /// their checks; the number of cases and the sampling design; the canonical definition
+    /// and its hash.
     pub fn load(path: &Path) -> Result<Plan> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let file: StudyFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
         let place = path.display().to_string();
-        let base_dir = path.parent().unwrap_or(Path::new("."));
-        // The base scenario.
-        let (mut scenario, scenario_path) = match &file.scenario {
-            toml::Value::String(p) => {
-                let sp = base_dir.join(p);
-                (Scenario::read(&sp)?, sp)
-            }
-            toml::Value::Table(t) => {
-                let sc: Scenario = toml::Value::Table(t.clone()).try_into().map_err(|e| {
-                    Error::input(
-                        format!("{place}: scenario"),
-                        format!("{e}").trim().to_string(),
-                    )
-                })?;
-                (sc, path.to_path_buf())
-            }
-            _ => {
-                return Err(Error::input(
-                    format!("{place}: scenario"),
-                    "must be a scenario file path or an inline [scenario] table",
-                ))
-            }
-        };
-        if let Some(dt) = file.dt {
-            scenario.dt = dt;
-        }
-        if let Some(d) = file.duration {
-            scenario.duration = d;
-        }
-        if let Some(w) = &file.windows {
-            scenario.windows = w.clone();
-        }
-        scenario.validate(&scenario_path)?;
+        let (scenario, scenario_path) = base_scenario(&file, path, &place)?;
         let s = &file.study;
-        if !(s.confidence > 0.0 && s.confidence < 1.0) {
-            return Err(Error::input(
-                format!("{place}: study.confidence"),
-                format!("must be in (0, 1), got {}", s.confidence),
-            ));
-        }
-        if s.bootstrap < 10 {
-            return Err(Error::input(
-                format!("{place}: study.bootstrap"),
-                format!("needs at least 10 resamples, got {}", s.bootstrap),
-            ));
-        }
+        check_statistics(s, &place)?;
         let (base, base_case) = from_scenario(&scenario, &scenario_path)?;
-        let model = &base.truth;
-        let nd = scenario.disturbances.len();
-        let mut params = Vec::new();
-        let kind = match (&s.sweep.is_empty(), &s.monte_carlo) {
-            (false, Some(_)) => {
-                return Err(Error::input(
-                    format!("{place}: study"),
-                    "has both sweep axes and a monte_carlo table: one study per file",
-                ))
-            }
-            (true, None) => {
-                return Err(Error::input(
-                    format!("{place}: study"),
-                    "defines no study: add [[study.sweep]] axes or a [study.monte_carlo] table",
-                ))
-            }
-            (false, None) => {
-                for (i, axis) in s.sweep.iter().enumerate() {
-                    let p = format!("{place}: study.sweep[{i}]");
-                    let (label, target) =
-                        parse_target(&axis.target, None, model, &base.locked, nd, &p)?;
-                    let values = sweep_values(axis, &target, model, &p)?;
-                    params.push(Param {
-                        columns: vec![label.clone()],
-                        column_modes: Vec::new(),
-                        label,
-                        target,
-                        source: Source::Sweep(values),
-                    });
-                }
-                Kind::Sweep
-            }
-            (true, Some(mc)) => {
-                let p0 = format!("{place}: study.monte_carlo");
-                if mc.n == 0 {
-                    return Err(Error::input(format!("{p0}.n"), "must be at least 1"));
-                }
-                if mc.parameter.is_empty() {
-                    return Err(Error::input(
-                        format!("{p0}.parameter"),
-                        "a Monte Carlo study needs at least one [[study.monte_carlo.parameter]]",
-                    ));
-                }
-                for (i, mp) in mc.parameter.iter().enumerate() {
-                    let p = format!("{p0}.parameter[{i}]");
-                    let (label, target) =
-                        parse_target(&mp.target, mc.perturb, model, &base.locked, nd, &p)?;
-                    let domain = target.domain();
-                    if domain == Domain::Text {
-                        return Err(Error::input(
-                            format!("{p}.parameter"),
-                            format!("`{}` takes strings: sweep it instead", mp.target.parameter),
-                        ));
-                    }
-                    let dist = distribution(mp, &p)?;
-                    let (lo, hi) = dist.practical_range();
-                    if !domain.check(lo) || !domain.check(hi) {
-                        return Err(Error::input(
-                            p.clone(),
-                            format!(
-                                "the distribution reaches [{}, {}] (6 sigma), but `{}` must be {}: use truncated_normal, uniform or lognormal",
-                                fmt_num(lo), fmt_num(hi), mp.target.parameter, domain.words()
-                            ),
-                        ));
-                    }
-                    let mode_list = match &target {
-                        Target::Frequency { modes, .. } => Some(modes.clone()),
-                        Target::Damping { modes, .. } => modes.clone(),
-                        _ => None,
-                    };
-                    let (columns, column_modes) = if mp.per_mode {
-                        let ms = mode_list.ok_or_else(|| {
-                            Error::input(
-                                format!("{p}.per_mode"),
-                                "per_mode needs a mode selection (modes = ...)",
-                            )
-                        })?;
-                        let base_name = label.split('[').next().unwrap_or(&label).to_string();
-                        (
-                            ms.iter()
-                                .map(|m| format!("{base_name}[m{}]", m + 1))
-                                .collect(),
-                            ms,
-                        )
-                    } else {
-                        (vec![label.clone()], Vec::new())
-                    };
-                    params.push(Param {
-                        label,
-                        target,
-                        source: Source::Random {
-                            dist,
-                            per_mode: mp.per_mode,
-                        },
-                        columns,
-                        column_modes,
-                    });
-                }
-                Kind::MonteCarlo {
-                    n: mc.n,
-                    seed: mc.seed,
-                    sampling: mc.sampling,
-                    sensitivity: mc.sensitivity,
-                }
-            }
+        let r = Resolve {
+            model: &base.truth,
+            locked: &base.locked,
+            n_disturbances: scenario.disturbances.len(),
         };
-        // Column names must be unique (two parameters on one column would race).
-        let mut seen = std::collections::BTreeSet::new();
-        for p in &params {
-            for c in &p.columns {
-                if !seen.insert(c.clone()) {
-                    return Err(Error::input(
-                        format!("{place}: study"),
-                        format!("parameter column `{c}` is defined twice"),
-                    ));
-                }
-            }
-        }
-        // A predictor-only frequency factor must touch a predictor mode.
-        let swept_modes = params.iter().any(|p| p.target == Target::PredictorModes);
-        for p in &params {
-            if let Target::Frequency {
-                model: Which::Predictor,
-                modes,
-            } = &p.target
-            {
-                if !swept_modes
-                    && base_case.compensation == Compensation::Mmc
-                    && !modes.iter().any(|m| base_case.predictor_modes.contains(m))
-                {
-                    return Err(Error::input(
-                        format!("{place}: study"),
-                        format!(
-                            "`{}` changes no mode of the predictor ({})",
-                            p.label, scenario.mmc.predictor_modes
-                        ),
-                    ));
-                }
-            }
-        }
-        let dims: usize = params.iter().map(|p| p.columns.len()).sum();
-        let (n_cases, design) = match &kind {
-            Kind::Sweep => {
-                let mut n: u64 = 1;
-                for p in &params {
-                    if let Source::Sweep(v) = &p.source {
-                        n = n.checked_mul(v.len() as u64).ok_or_else(|| {
-                            Error::input(format!("{place}: study.sweep"), "too many grid points")
-                        })?;
-                    }
-                }
-                (n, None)
-            }
-            Kind::MonteCarlo {
-                n,
-                seed,
-                sampling,
-                sensitivity,
-            } => {
-                let (cases, ddims) = if *sensitivity == SensitivityKind::Sobol {
-                    let k = params.len() as u64;
-                    (n.checked_mul(k + 2), 2 * dims)
-                } else {
-                    (Some(*n), dims)
-                };
-                let cases = cases.ok_or_else(|| {
-                    Error::input(format!("{place}: study.monte_carlo.n"), "too many cases")
-                })?;
-                (cases, Some(Design::new(*sampling, *n, ddims, *seed)?))
-            }
-        };
+        let (kind, params) = resolve_params(s, &r, &place)?;
+        check_unique_columns(&params, &place)?;
+        check_predictor_frequencies(&params, &base_case, &scenario, &place)?;
+        let (n_cases, design) = case_count(&kind, &params, &place)?;
         let name = if file.name.is_empty() {
             base.name.clone()
         } else {
             file.name.clone()
         };
-        // The canonical definition: the study section, the resolved base scenario, the record
-        // overrides applied, and the model's digest.
-        let canonical = serde_json::json!({
-            "format": "mmcsim-study-definition-1",
-            "name": name,
-            "scenario": scenario,
-            "study": file.study,
-            "model_sha256": model_digest(model),
-        });
-        let hash = {
-            let mut h = Sha256::new();
-            h.update(serde_json::to_string(&canonical).expect("json").as_bytes());
-            h.hex()
-        };
+        let (canonical, hash) = canonical_definition(&name, &scenario, s, &base.truth);
         Ok(Plan {
             path: path.to_path_buf(),
             name,

@@ -378,12 +378,118 @@ fn same_eigenvalue(a: f64, b: f64, rigid_lambda: f64) -> bool {
 
 /// Imports the real normal modes of `results` (F06 or punch), binding the DOFs of
 /// `dofs` and damping them as `damping` says.
+///
+/// The steps: check the options; read the results and the DOF bindings; refuse files
+/// without real modes; choose the subcase and its modes; take generalized masses from a
+/// companion F06; check that table and eigenvectors match; derive the frequencies (rigid-body
+/// modes, the stiffness check); mass-normalise; bind the DOFs; assemble model and report.
 pub fn import(
     results: &Path,
     dofs: &Path,
     damping: &DampingSpec,
     options: &ImportOptions,
 ) -> Result<Imported> {
+    check_options(options)?;
+    let res = read_results(results)?;
+    let bindings = DofsFile::load(dofs)?;
+    let at = |line: usize| format!("{}:{line}", results.display());
+    let rigid_lambda = (TWO_PI * options.rigid_tolerance_hz).powi(2);
+    let mut warnings: Vec<String> = Vec::new();
+    require_real_modes(&res, &at, &mut warnings)?;
+    let subcase = choose_subcase(&res, results, options.subcase)?;
+    let mut rows = table_rows(&res, results, subcase)?;
+    if rows.is_empty() {
+        let first = res.shapes.values().map(|s| s.line).min().unwrap_or(1);
+        return Err(Error::input(
+            at(first),
+            "the eigenvalue table has no rows for these eigenvectors: the file is cut, or mixes subcases",
+        ));
+    }
+    let shapes: BTreeMap<u32, &ModeShape> = res
+        .shapes
+        .iter()
+        .filter(|(k, _)| k.0.is_none() || k.0 == subcase)
+        .map(|(k, s)| (k.1, s))
+        .collect();
+    let mass_source = match &options.generalized_mass_from {
+        Some(companion) => {
+            let ctx = Companion {
+                path: companion,
+                subcase: subcase.or(options.subcase),
+                rigid_lambda,
+            };
+            take_companion_masses(&mut rows, &res, &at, &ctx)?;
+            Some(companion.clone())
+        }
+        None => None,
+    };
+    let all_points = check_shapes(&rows, &shapes, &at, rigid_lambda)?;
+    let reference = shapes[&rows[0].mode];
+    let freq = frequencies(&rows, options, rigid_lambda, &at, &mut warnings)?;
+    let (inv_sqrt_mass, normalisation) = normalise(&rows, &at, &mut warnings)?;
+    let modes = Modes {
+        rows: &rows,
+        shapes: &shapes,
+        inv_sqrt_mass: &inv_sqrt_mass,
+        all_points: &all_points,
+    };
+    let mut bound = bind_dofs(&bindings, &res, &modes, reference, results)?;
+    bound.coord.extend(file_coordinate_notes(&res, reference));
+
+    let mode_numbers: Vec<u32> = rows.iter().map(|r| r.mode).collect();
+    let zeta = damping.zetas(&freq.omega, &mode_numbers)?;
+    let n = rows.len();
+    let matrix = |r: &[Vec<f64>]| DMatrix::from_fn(r.len(), n, |i, j| r[i][j]);
+    let model = ModalModel {
+        name: model_name(options, &bindings, &res, results),
+        omega: freq.omega.clone(),
+        zeta,
+        inputs: bound.inputs,
+        outputs: bound.outputs,
+        phi_in: matrix(&bound.rows_in),
+        phi_out: matrix(&bound.rows_out),
+    };
+    model.validate(&results.display().to_string())?;
+
+    let report = ImportReport {
+        source: results.to_path_buf(),
+        format: res.format,
+        solver: res.solver.clone(),
+        title: res.title.clone(),
+        subcase,
+        modes: n,
+        points: reference.points.len(),
+        rigid_modes: freq.rigid,
+        rigid_tolerance_hz: options.rigid_tolerance_hz,
+        flexible_range_hz: flexible_range_hz(&freq.omega),
+        normalisation,
+        stiffness_mismatches: freq.mismatches,
+        stiffness_rtol: options.stiffness_rtol,
+        stiffness_checked: freq.stiffness_checked,
+        coordinate_warnings: bound.coord,
+        warnings,
+        bindings: bound.lines,
+        damping: damping.describe(),
+    };
+    let metadata = provenance(
+        &report,
+        &bindings,
+        dofs,
+        mass_source.as_deref(),
+        &mode_numbers,
+    );
+    Ok(Imported {
+        model,
+        metadata,
+        report,
+    })
+}
+
+/// 2 pi.
+const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+
+/// Checks the numeric options of an import.
+fn check_options(options: &ImportOptions) -> Result<()> {
     if !(options.rigid_tolerance_hz.is_finite() && options.rigid_tolerance_hz >= 0.0) {
         return Err(Error::input(
             "rigid tolerance",
@@ -402,14 +508,17 @@ pub fn import(
             ),
         ));
     }
-    let res = read_results(results)?;
-    let bindings = DofsFile::load(dofs)?;
-    let at = |line: usize| format!("{}:{line}", results.display());
-    let two_pi = 2.0 * std::f64::consts::PI;
-    let rigid_lambda = (two_pi * options.rigid_tolerance_hz).powi(2);
-    let mut warnings: Vec<String> = Vec::new();
+    Ok(())
+}
 
-    // Real modes, or a clear refusal.
+/// Real modes, or a clear refusal: a file of complex modes only, a table without
+/// eigenvectors, or eigenvectors without a table (F06) are errors at their line; skipped
+/// complex blocks and a missing END OF JOB are warnings.
+fn require_real_modes(
+    res: &ModalResults,
+    at: &dyn Fn(usize) -> String,
+    warnings: &mut Vec<String>,
+) -> Result<()> {
     if res.shapes.is_empty() {
         if let Some((n, line, what)) = &res.complex {
             return Err(Error::input(
@@ -451,85 +560,94 @@ pub fn import(
     if res.format == SourceFormat::F06 && !res.end_of_job {
         warnings.push("the F06 has no END OF JOB line: the run may not have finished".into());
     }
+    Ok(())
+}
 
-    let subcase = choose_subcase(&res, results, options.subcase)?;
-    let mut rows = table_rows(&res, results, subcase)?;
-    if rows.is_empty() {
-        let first = res.shapes.values().map(|s| s.line).min().unwrap_or(1);
+/// The F06 that supplies a punch file's generalized masses.
+struct Companion<'a> {
+    /// The F06.
+    path: &'a Path,
+    /// The subcase to read from it.
+    subcase: Option<u32>,
+    /// Eigenvalues at most this (rad²/s²) are rigid-body modes.
+    rigid_lambda: f64,
+}
+
+/// Generalized masses (and the other table columns) for a punch file's `rows`, from the F06
+/// of the same run: every mode must be in both, with the same eigenvalue.
+fn take_companion_masses(
+    rows: &mut [EigenRow],
+    res: &ModalResults,
+    at: &dyn Fn(usize) -> String,
+    ctx: &Companion,
+) -> Result<()> {
+    let companion = ctx.path;
+    if res.format != SourceFormat::Punch {
         return Err(Error::input(
-            at(first),
-            "the eigenvalue table has no rows for these eigenvectors: the file is cut, or mixes subcases",
+            companion.display().to_string(),
+            "generalized masses from a second file are for punch input only: the F06 has its own table",
         ));
     }
-    let shapes: BTreeMap<u32, &ModeShape> = res
-        .shapes
-        .iter()
-        .filter(|(k, _)| k.0.is_none() || k.0 == subcase)
-        .map(|(k, s)| (k.1, s))
-        .collect();
-
-    // Generalized masses for a punch file, from the F06 of the same run.
-    let mut mass_source: Option<PathBuf> = None;
-    if let Some(companion) = &options.generalized_mass_from {
-        if res.format != SourceFormat::Punch {
+    let c = read_results(companion)?;
+    if c.format != SourceFormat::F06 || !c.has_table {
+        return Err(Error::input(
+            companion.display().to_string(),
+            "has no REAL EIGENVALUES table to take generalized masses from (an F06 of the same run is needed)",
+        ));
+    }
+    let csub = choose_subcase(&c, companion, ctx.subcase)?;
+    let crow = table_rows(&c, companion, csub)?;
+    for row in rows.iter_mut() {
+        let Some(t) = crow.iter().find(|t| t.mode == row.mode) else {
             return Err(Error::input(
-                companion.display().to_string(),
-                "generalized masses from a second file are for punch input only: the F06 has its own table",
-            ));
-        }
-        let c = read_results(companion)?;
-        if c.format != SourceFormat::F06 || !c.has_table {
-            return Err(Error::input(
-                companion.display().to_string(),
-                "has no REAL EIGENVALUES table to take generalized masses from (an F06 of the same run is needed)",
-            ));
-        }
-        let csub = choose_subcase(&c, companion, subcase.or(options.subcase))?;
-        let crow = table_rows(&c, companion, csub)?;
-        for row in rows.iter_mut() {
-            let Some(t) = crow.iter().find(|t| t.mode == row.mode) else {
-                return Err(Error::input(
-                    at(row.line),
-                    format!(
-                        "mode {} is not in the REAL EIGENVALUES table of {}",
-                        row.mode,
-                        companion.display()
-                    ),
-                ));
-            };
-            if !same_eigenvalue(row.eigenvalue, t.eigenvalue, rigid_lambda) {
-                return Err(Error::input(
-                    at(row.line),
-                    format!(
-                        "mode {}: eigenvalue {:e} here but {:e} in {}:{}: not the same run",
-                        row.mode,
-                        row.eigenvalue,
-                        t.eigenvalue,
-                        companion.display(),
-                        t.line
-                    ),
-                ));
-            }
-            row.radians = t.radians;
-            row.generalized_mass = t.generalized_mass;
-            row.generalized_stiffness = t.generalized_stiffness;
-        }
-        if let Some(t) = crow.iter().find(|t| !rows.iter().any(|r| r.mode == t.mode)) {
-            return Err(Error::input(
-                at(res.lines),
+                at(row.line),
                 format!(
-                    "mode {} of {}:{} has no eigenvector in this punch file",
-                    t.mode,
+                    "mode {} is not in the REAL EIGENVALUES table of {}",
+                    row.mode,
+                    companion.display()
+                ),
+            ));
+        };
+        if !same_eigenvalue(row.eigenvalue, t.eigenvalue, ctx.rigid_lambda) {
+            return Err(Error::input(
+                at(row.line),
+                format!(
+                    "mode {}: eigenvalue {:e} here but {:e} in {}:{}: not the same run",
+                    row.mode,
+                    row.eigenvalue,
+                    t.eigenvalue,
                     companion.display(),
                     t.line
                 ),
             ));
         }
-        mass_source = Some(companion.clone());
+        row.radians = t.radians;
+        row.generalized_mass = t.generalized_mass;
+        row.generalized_stiffness = t.generalized_stiffness;
     }
+    if let Some(t) = crow.iter().find(|t| !rows.iter().any(|r| r.mode == t.mode)) {
+        return Err(Error::input(
+            at(res.lines),
+            format!(
+                "mode {} of {}:{} has no eigenvector in this punch file",
+                t.mode,
+                companion.display(),
+                t.line
+            ),
+        ));
+    }
+    Ok(())
+}
 
-    // Every mode of the table has its eigenvector, with the same points, and only those.
-    for row in &rows {
+/// Every mode of the table has its eigenvector, headed by the same eigenvalue, with the same
+/// points, and only those; returns the points.
+fn check_shapes(
+    rows: &[EigenRow],
+    shapes: &BTreeMap<u32, &ModeShape>,
+    at: &dyn Fn(usize) -> String,
+    rigid_lambda: f64,
+) -> Result<BTreeSet<u64>> {
+    for row in rows {
         let Some(s) = shapes.get(&row.mode) else {
             return Err(Error::input(
                 at(row.line),
@@ -568,7 +686,7 @@ pub fn import(
         .values()
         .flat_map(|s| s.points.keys().copied())
         .collect();
-    for row in &rows {
+    for row in rows {
         let s = shapes[&row.mode];
         if s.points.len() != all_points.len() {
             let missing: Vec<u64> = all_points
@@ -587,15 +705,38 @@ pub fn import(
             ));
         }
     }
-    let reference = shapes[&rows[0].mode];
+    Ok(all_points)
+}
 
-    // Frequencies, rigid-body modes, and the table's own consistency.
+/// The modes' frequencies and what the table says about them.
+struct Frequencies {
+    /// rad/s per mode, 0 for the rigid-body modes.
+    omega: Vec<f64>,
+    /// Mode numbers of the rigid-body modes.
+    rigid: Vec<u32>,
+    /// Modes that fail `eigenvalue = K_gen / M_gen`.
+    mismatches: Vec<StiffnessMismatch>,
+    /// Whether the table had generalized stiffnesses to check.
+    stiffness_checked: bool,
+}
+
+/// Frequencies from the eigenvalues: eigenvalues within the rigid-body tolerance become
+/// `omega = 0` exactly, a negative one beyond it is an error; the RADIANS column and
+/// `K_gen / M_gen` are checked against the eigenvalue, and flexible modes close to the
+/// tolerance are warned about.
+fn frequencies(
+    rows: &[EigenRow],
+    options: &ImportOptions,
+    rigid_lambda: f64,
+    at: &dyn Fn(usize) -> String,
+    warnings: &mut Vec<String>,
+) -> Result<Frequencies> {
     let mut omega = Vec::with_capacity(rows.len());
     let mut rigid = Vec::new();
     let mut near = Vec::new();
     let mut mismatches = Vec::new();
     let mut stiffness_checked = false;
-    for row in &rows {
+    for row in rows {
         let lam = row.eigenvalue;
         let is_rigid = lam.abs() <= rigid_lambda;
         if is_rigid {
@@ -609,13 +750,13 @@ pub fn import(
                      {} Hz: the model has a mechanism or an unstable (buckled) configuration; raise the tolerance \
                      if this is a rigid-body mode",
                     row.mode,
-                    (-lam).sqrt() / two_pi,
+                    (-lam).sqrt() / TWO_PI,
                     options.rigid_tolerance_hz
                 ),
             ));
         } else {
             let w = lam.sqrt();
-            if w / two_pi < 10.0 * options.rigid_tolerance_hz {
+            if w / TWO_PI < 10.0 * options.rigid_tolerance_hz {
                 near.push(row.mode);
             }
             if let Some(rad) = row.radians {
@@ -657,10 +798,24 @@ pub fn import(
         ));
     }
 
-    // Mass normalisation.
+    Ok(Frequencies {
+        omega,
+        rigid,
+        mismatches,
+        stiffness_checked,
+    })
+}
+
+/// Mass normalisation: `1 / sqrt(M_gen)` per mode (1 where the file has no generalized
+/// masses, with a warning) and what it amounts to.
+fn normalise(
+    rows: &[EigenRow],
+    at: &dyn Fn(usize) -> String,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<f64>, Normalisation)> {
     let mut inv_sqrt_mass = Vec::with_capacity(rows.len());
     let mut masses = Vec::new();
-    for row in &rows {
+    for row in rows {
         match row.generalized_mass {
             Some(m) if m.is_finite() && m > 0.0 => {
                 masses.push(m);
@@ -698,12 +853,48 @@ pub fn import(
         }
     };
 
-    // DOF bindings.
+    Ok((inv_sqrt_mass, normalisation))
+}
+
+/// The modes of an import, for the DOF binding.
+struct Modes<'a> {
+    /// The eigenvalue table's rows, one per mode.
+    rows: &'a [EigenRow],
+    /// Each mode's eigenvector.
+    shapes: &'a BTreeMap<u32, &'a ModeShape>,
+    /// `1 / sqrt(M_gen)` per mode.
+    inv_sqrt_mass: &'a [f64],
+    /// The points every eigenvector prints.
+    all_points: &'a BTreeSet<u64>,
+}
+
+/// The DOFs of a `DOFS.toml`, bound to the modes.
+struct Bound {
+    /// Input DOFs.
+    inputs: Vec<Dof>,
+    /// Output DOFs.
+    outputs: Vec<Dof>,
+    /// The inputs' mass-normalised shapes (SI), one row per input.
+    rows_in: Vec<Vec<f64>>,
+    /// The outputs' shapes, one row per output.
+    rows_out: Vec<Vec<f64>>,
+    /// One line per DOF for the report.
+    lines: Vec<String>,
+    /// Coordinate-system warnings of the bound grids.
+    coord: Vec<String>,
+}
+
+/// Binds every DOF of `bindings` to its point of the eigenvectors: its SI shape values
+/// (mass-normalised), unit and description.
+fn bind_dofs(
+    bindings: &DofsFile,
+    res: &ModalResults,
+    modes: &Modes,
+    reference: &ModeShape,
+    results: &Path,
+) -> Result<Bound> {
     let dofs_at = |line: usize| format!("{}:{line}", bindings.path.display());
-    let trans = bindings.length_m / bindings.mass_kg.sqrt();
-    let rot = 1.0 / (bindings.mass_kg.sqrt() * bindings.length_m);
-    let scalar = 1.0 / bindings.mass_kg.sqrt();
-    let n = rows.len();
+    let scales = UnitScales::of(bindings);
     let mut inputs = Vec::new();
     let mut outputs = Vec::new();
     let mut rows_in: Vec<Vec<f64>> = Vec::new();
@@ -719,78 +910,24 @@ pub fn import(
                     d.grid,
                     d.name,
                     results.display(),
-                    ranges(all_points.iter().copied())
+                    ranges(modes.all_points.iter().copied())
                 ),
             ));
         };
-        let (unit, scale, what) = match p.kind {
-            PointKind::Grid => {
-                if d.component == 0 {
-                    return Err(Error::input(
-                        dofs_at(d.component_line),
-                        format!(
-                            "DOF `{}`: {} is a grid point: component must be 1-6 (T1..R3)",
-                            d.name, d.grid
-                        ),
-                    ));
-                }
-                let rotation = d.component >= 4;
-                let unit = match (d.kind, rotation) {
-                    (DofKind::Input, false) => "N",
-                    (DofKind::Input, true) => "N*m",
-                    (DofKind::Output, false) => "m",
-                    (DofKind::Output, true) => "rad",
-                };
-                if let Some(u) = &d.unit {
-                    if u != unit {
-                        return Err(Error::input(
-                            dofs_at(d.line),
-                            format!(
-                                "DOF `{}`: unit `{u}` does not fit component {} of a grid point as an {}: it is `{unit}`",
-                                d.name,
-                                component_name(d.component),
-                                if d.kind == DofKind::Input { "input" } else { "output" }
-                            ),
-                        ));
-                    }
-                }
-                let what = format!("grid {} {}", d.grid, component_name(d.component));
-                (unit.to_string(), if rotation { rot } else { trans }, what)
-            }
-            PointKind::Scalar => {
-                if d.component > 1 {
-                    return Err(Error::input(
-                        dofs_at(d.component_line),
-                        format!(
-                            "DOF `{}`: {} is a scalar point: component must be 0 or 1",
-                            d.name, d.grid
-                        ),
-                    ));
-                }
-                let Some(u) = &d.unit else {
-                    return Err(Error::input(
-                        dofs_at(d.line),
-                        format!(
-                            "DOF `{}`: {} is a scalar point: give its SI `unit`",
-                            d.name, d.grid
-                        ),
-                    ));
-                };
-                (u.clone(), scalar, format!("scalar point {}", d.grid))
-            }
-        };
+        let (unit, scale, what) = dof_unit(d, p.kind, &scales, &dofs_at)?;
         let c = if p.kind == PointKind::Grid {
             d.component as usize - 1
         } else {
             0
         };
-        let values: Vec<f64> = rows
+        let values: Vec<f64> = modes
+            .rows
             .iter()
-            .zip(&inv_sqrt_mass)
-            .map(|(row, s)| shapes[&row.mode].points[&d.grid].values[c] * s * scale)
+            .zip(modes.inv_sqrt_mass)
+            .map(|(row, s)| modes.shapes[&row.mode].points[&d.grid].values[c] * s * scale)
             .collect();
         if p.kind == PointKind::Grid {
-            coord.extend(coordinate_warning(&res, d, &what));
+            coord.extend(coordinate_warning(res, d, &what));
         }
         let description = if d.description.is_empty() {
             format!("NASTRAN {what}")
@@ -819,11 +956,113 @@ pub fn import(
             }
         }
     }
-    coord.extend(file_coordinate_notes(&res, reference));
+    Ok(Bound {
+        inputs,
+        outputs,
+        rows_in,
+        rows_out,
+        lines,
+        coord,
+    })
+}
 
-    let mode_numbers: Vec<u32> = rows.iter().map(|r| r.mode).collect();
-    let zeta = damping.zetas(&omega, &mode_numbers)?;
-    let name = options
+/// SI per model unit of a mass-normalised shape value: of a translation, a rotation and a
+/// scalar point.
+struct UnitScales {
+    /// Translations: length / sqrt(mass).
+    trans: f64,
+    /// Rotations: 1 / (sqrt(mass) length).
+    rot: f64,
+    /// Scalar points: 1 / sqrt(mass).
+    scalar: f64,
+}
+
+impl UnitScales {
+    fn of(bindings: &DofsFile) -> Self {
+        Self {
+            trans: bindings.length_m / bindings.mass_kg.sqrt(),
+            rot: 1.0 / (bindings.mass_kg.sqrt() * bindings.length_m),
+            scalar: 1.0 / bindings.mass_kg.sqrt(),
+        }
+    }
+}
+
+/// The SI unit, the scale from model units and a description of DOF `d` at a point of
+/// `kind`; errors name the `DOFS.toml` line (`dofs_at`).
+fn dof_unit(
+    d: &DofBinding,
+    kind: PointKind,
+    scales: &UnitScales,
+    dofs_at: &dyn Fn(usize) -> String,
+) -> Result<(String, f64, String)> {
+    let (trans, rot, scalar) = (scales.trans, scales.rot, scales.scalar);
+    Ok(match kind {
+        PointKind::Grid => {
+            if d.component == 0 {
+                return Err(Error::input(
+                    dofs_at(d.component_line),
+                    format!(
+                        "DOF `{}`: {} is a grid point: component must be 1-6 (T1..R3)",
+                        d.name, d.grid
+                    ),
+                ));
+            }
+            let rotation = d.component >= 4;
+            let unit = match (d.kind, rotation) {
+                (DofKind::Input, false) => "N",
+                (DofKind::Input, true) => "N*m",
+                (DofKind::Output, false) => "m",
+                (DofKind::Output, true) => "rad",
+            };
+            if let Some(u) = &d.unit {
+                if u != unit {
+                    return Err(Error::input(
+                            dofs_at(d.line),
+                            format!(
+                                "DOF `{}`: unit `{u}` does not fit component {} of a grid point as an {}: it is `{unit}`",
+                                d.name,
+                                component_name(d.component),
+                                if d.kind == DofKind::Input { "input" } else { "output" }
+                            ),
+                        ));
+                }
+            }
+            let what = format!("grid {} {}", d.grid, component_name(d.component));
+            (unit.to_string(), if rotation { rot } else { trans }, what)
+        }
+        PointKind::Scalar => {
+            if d.component > 1 {
+                return Err(Error::input(
+                    dofs_at(d.component_line),
+                    format!(
+                        "DOF `{}`: {} is a scalar point: component must be 0 or 1",
+                        d.name, d.grid
+                    ),
+                ));
+            }
+            let Some(u) = &d.unit else {
+                return Err(Error::input(
+                    dofs_at(d.line),
+                    format!(
+                        "DOF `{}`: {} is a scalar point: give its SI `unit`",
+                        d.name, d.grid
+                    ),
+                ));
+            };
+            (u.clone(), scalar, format!("scalar point {}", d.grid))
+        }
+    })
+}
+
+/// The model's name: the option, else the `DOFS.toml`'s, else the job title, else the
+/// results file's stem.
+fn model_name(
+    options: &ImportOptions,
+    bindings: &DofsFile,
+    res: &ModalResults,
+    results: &Path,
+) -> String {
+    options
         .name
         .clone()
         .or_else(|| bindings.name.clone())
@@ -833,60 +1072,21 @@ pub fn import(
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "imported".into())
-        });
-    let matrix = |r: &[Vec<f64>]| DMatrix::from_fn(r.len(), n, |i, j| r[i][j]);
-    let model = ModalModel {
-        name,
-        omega: omega.clone(),
-        zeta,
-        inputs,
-        outputs,
-        phi_in: matrix(&rows_in),
-        phi_out: matrix(&rows_out),
-    };
-    model.validate(&results.display().to_string())?;
+        })
+}
 
+/// Lowest and highest flexible frequency, Hz, if there is a flexible mode.
+fn flexible_range_hz(omega: &[f64]) -> Option<(f64, f64)> {
     let flexible: Vec<f64> = omega
         .iter()
         .filter(|w| **w > 0.0)
-        .map(|w| w / two_pi)
+        .map(|w| w / TWO_PI)
         .collect();
-    let report = ImportReport {
-        source: results.to_path_buf(),
-        format: res.format,
-        solver: res.solver.clone(),
-        title: res.title.clone(),
-        subcase,
-        modes: n,
-        points: reference.points.len(),
-        rigid_modes: rigid,
-        rigid_tolerance_hz: options.rigid_tolerance_hz,
-        flexible_range_hz: (!flexible.is_empty()).then(|| {
-            (
-                flexible.iter().copied().fold(f64::INFINITY, f64::min),
-                flexible.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            )
-        }),
-        normalisation,
-        stiffness_mismatches: mismatches,
-        stiffness_rtol: options.stiffness_rtol,
-        stiffness_checked,
-        coordinate_warnings: coord,
-        warnings,
-        bindings: lines,
-        damping: damping.describe(),
-    };
-    let metadata = provenance(
-        &report,
-        &bindings,
-        dofs,
-        mass_source.as_deref(),
-        &mode_numbers,
-    );
-    Ok(Imported {
-        model,
-        metadata,
-        report,
+    (!flexible.is_empty()).then(|| {
+        (
+            flexible.iter().copied().fold(f64::INFINITY, f64::min),
+            flexible.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        )
     })
 }
 
