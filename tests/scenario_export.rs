@@ -352,7 +352,14 @@ predictor_frequency_errors = [{ modes = "22", factor = 1.05 }]"#,
     assert_eq!(case.lag_rate, Some(5.0));
 
     let readme = std::fs::read_to_string(out.join("README.txt")).unwrap();
-    for needle in ["tau_cmd = -J a_pred", "Ta' = a (Tr - Ta)", "u[k] = -v[k]"] {
+    for needle in [
+        "tau_cmd = -J a_pred",
+        "Ta' = a (Tr - Ta)",
+        "u[k] = -v[k]",
+        // The sample correction's end terms, which the re-simulation test below uses.
+        "u_0 = s_0 + e_0 / 2",
+        "u_n = s_n + e_(n-1) / 2",
+    ] {
         assert!(readme.contains(needle), "README lacks `{needle}`");
     }
 }
@@ -695,7 +702,7 @@ assumed_inertia_factor = 1.5"#,
     let rate = cj["lag_rate_per_s"].as_f64().expect("this case has a lag");
     // The export README's formulas, written here rather than taken from mmcsim.
     // Sample correction: u_k = s_k + (e_(k-1) + e_k) / 4, e_k = 2 (V_(k+1) - V_k) / dt - s_k - s_(k+1),
-    // e continued as its end values beyond the ends.
+    // e continued as its end values beyond the ends: u_0 = s_0 + e_0 / 2, u_n = s_n + e_(n-1) / 2.
     let correct = |s: &[f64], big_v: &[f64]| -> Vec<f64> {
         let n = s.len() - 1;
         let e: Vec<f64> = (0..n)

@@ -301,6 +301,9 @@ EQUATIONS (SI units; every model starts at rest)
          V the signal's exact running integral (-J x the predictor's base velocity; the
          lag's exact integral), so the straight lines deliver each step's exact impulse;
          without it a re-simulation drifts by O(dt^2) (src/mmc/command.rs).
+         End terms (samples k = 0 .. n): e is continued as its end value beyond the ends,
+         u_0 = s_0 + e_0 / 2 and u_n = s_n + e_(n-1) / 2 (not zero: a case that starts
+         mid-move, such as AMSU, would be off by 4.6e-3 in jitter).
   NAVBASE feedback: the command -J x (acceleration of the feedback_sensor output of the
          truth) sampled every 1/feedback_rate_hz, held, through the lag.
 ",
