@@ -7,7 +7,7 @@
 //!   at rest and add exact zeros to the outputs.
 //! * Time blocking: a case advances in tiles of steps; within a tile each lane
 //!   group runs every step while its data stay in registers and L1 (see
-//!   [`kernel`]). The modal force is computed once per sample.
+//!   `kernel.rs`). The modal force is computed once per sample.
 //! * Threads: rayon over cases; with fewer than two cases per thread, over
 //!   (case, slice of 256 modes) with the slices' sums added afterwards in slice
 //!   order. Either way a case's outputs are the same sums in the same order, fixed

@@ -1,6 +1,6 @@
 //! The floating-point element type of the fast CPU backend: `f32` or `f64`.
 //!
-//! Coefficients are always computed in f64 ([`crate::BatchSpec`] via
+//! Coefficients are always computed in f64 ([`crate::backend::BatchSpec`] via
 //! `step_coefficients`) and converted once; only the per-step arithmetic runs
 //! in `T`.
 
