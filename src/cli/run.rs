@@ -13,6 +13,7 @@ use crate::mmc::pipeline::{
     from_scenario, predictor_backend_for, CaseHistory, CaseOutcome, CaseSpec, HistorySink,
     StageBackends,
 };
+use crate::progress::Progress as _;
 use crate::scenario::{Compensation, Scenario};
 
 /// Backend options shared by every command that integrates.
@@ -99,7 +100,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
     let rows = (study.steps - study.settle_steps) / a.history_every + 1;
     let mut sink = CsvHistory::create(&a.out.join("histories.csv"), rows)?;
-    let bar = crate::cli::progress::Progress::new(study.steps as u64, "steps");
+    let bar = crate::cli::progress::Bar::new(study.steps as u64, "steps");
     let jitter = study.run_streaming(
         backends.stages(),
         &cases,

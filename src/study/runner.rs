@@ -130,8 +130,8 @@ pub struct RunOptions {
     pub memory_bytes: Option<u64>,
     /// Requirements whose probability the summary gives.
     pub requirements: Vec<Requirement>,
-    /// Report progress on stderr.
-    pub progress: bool,
+    /// Reports progress in cases (the default reports nothing; the CLI draws a bar on stderr).
+    pub progress: crate::progress::Reporter,
 }
 
 /// What a run did.
@@ -631,8 +631,8 @@ fn run_pending(
     mut finished: u64,
     total: u64,
 ) -> Result<()> {
-    let progress = (opts.progress && finished < total)
-        .then(|| crate::cli::progress::Progress::new(total, "cases"));
+    let progress = (opts.progress.is_some() && finished < total)
+        .then(|| opts.progress.start(total, "cases"));
     if let Some(p) = &progress {
         p.set(finished);
     }
