@@ -19,6 +19,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod mixed;
 pub mod select;
 pub mod simd;
 

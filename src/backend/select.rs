@@ -1,7 +1,8 @@
 //! `--backend cpu|reference|gpu|auto` and `--precision f32|f64`: which backend a run gets, and why.
 
 use crate::backend::cpu::{cpu_model, CpuBackend};
-use crate::backend::gpu::{AdapterList, AdapterSummary, GpuBackend};
+use crate::backend::gpu::{AdapterList, AdapterSummary, GpuBackend, HOW_TO_GET_AN_ADAPTER};
+use crate::backend::mixed::{MixedBackend, Split};
 use crate::backend::simd::SimdBackend;
 use crate::backend::{Backend, Precision};
 use crate::error::{Error, Result};
@@ -70,6 +71,45 @@ pub(crate) fn auto_choice(
     ))
 }
 
+/// Environment variable that, set to `0`, turns the f32 backends' f64 free modes off (plain f32
+/// throughout): for `mmcsim bench` comparisons and error studies only.
+pub const F32_MIXED_ENV: &str = "MMCSIM_F32_MIXED";
+
+/// Whether `--precision f32` runs the free modes in f64 (the default; see [`crate::backend::mixed`]).
+fn f32_mixed() -> bool {
+    std::env::var(F32_MIXED_ENV).as_deref() != Ok("0")
+}
+
+/// An f32 backend `low` with its free (`omega = 0`) modes on `high` in f64, unless
+/// [`F32_MIXED_ENV`] turns that off. Their f32 state accumulates rounding over a record
+/// (docs/gpu.md, "f32 over whole records").
+fn free_modes_in_f64(
+    low: Box<dyn Backend>,
+    high: impl FnOnce() -> Box<dyn Backend>,
+) -> Box<dyn Backend> {
+    if f32_mixed() {
+        Box::new(MixedBackend::new(low, high(), Split::free_modes()))
+    } else {
+        low
+    }
+}
+
+/// The f32 GPU backend on adapter `i` of `list`, its free modes in f64 on the same adapter when
+/// it has `SHADER_F64` (a handful of modes: cheap even at 1/32 of the f32 rate), else on the
+/// fast CPU backend, which advances them while the GPU runs the flexible modes.
+fn gpu_f32(list: &AdapterList, i: usize, threads: Option<usize>) -> Result<Box<dyn Backend>> {
+    let low: Box<dyn Backend> = Box::new(list.open(i, Precision::F32)?);
+    if !f32_mixed() {
+        return Ok(low);
+    }
+    let high: Box<dyn Backend> = if list.summaries()[i].f64 {
+        Box::new(list.open(i, Precision::F64)?)
+    } else {
+        Box::new(SimdBackend::new(Precision::F64, threads))
+    };
+    Ok(Box::new(MixedBackend::new(low, high, Split::free_modes())))
+}
+
 /// The backend for `--backend kind --precision precision` (`threads` for the CPU backends), and a
 /// line saying what was chosen and why.
 pub fn select_backend(
@@ -78,9 +118,15 @@ pub fn select_backend(
     threads: Option<usize>,
 ) -> Result<(Box<dyn Backend>, String)> {
     let fast = |why: String| -> (Box<dyn Backend>, String) {
-        let b = SimdBackend::new(precision, threads);
+        let b: Box<dyn Backend> = Box::new(SimdBackend::new(precision, threads));
+        let b = match precision {
+            Precision::F32 => {
+                free_modes_in_f64(b, || Box::new(SimdBackend::new(Precision::F64, threads)))
+            }
+            Precision::F64 => b,
+        };
         let why = format!("{why}; {}", b.info().device);
-        (Box::new(b), why)
+        (b, why)
     };
     match kind {
         BackendKind::Cpu => Ok(fast(format!("cpu: fast CPU backend ({precision})"))),
@@ -97,6 +143,18 @@ pub fn select_backend(
                 format!("reference: CPU reference backend ({})", cpu_model()),
             ))
         }
+        BackendKind::Gpu if precision == Precision::F32 => {
+            // The adapter GpuBackend::new would pick for f32: the best one (or its error).
+            let list = AdapterList::discover();
+            if list.summaries().is_empty() {
+                return Err(Error::GpuUnavailable(format!(
+                    "no GPU adapter found; {HOW_TO_GET_AN_ADAPTER}"
+                )));
+            }
+            let gpu = gpu_f32(&list, 0, threads)?;
+            let why = format!("gpu: adapter {} ({precision})", gpu.info().device);
+            Ok((gpu, why))
+        }
         BackendKind::Gpu => {
             let gpu = GpuBackend::new(precision, None)?;
             let why = format!("gpu: adapter {} ({precision})", gpu.adapter_description());
@@ -105,6 +163,9 @@ pub fn select_backend(
         BackendKind::Auto => {
             let list = AdapterList::discover();
             match auto_choice(&list.summaries(), precision)? {
+                (Some(i), why) if precision == Precision::F32 => {
+                    Ok((gpu_f32(&list, i, threads)?, why))
+                }
                 (Some(i), why) => Ok((Box::new(list.open(i, precision)?), why)),
                 (None, why) => Ok(fast(why)),
             }
@@ -145,6 +206,15 @@ mod tests {
         let (b, why) = select_backend(BackendKind::Reference, Precision::F64, Some(1)).unwrap();
         assert_eq!(b.info().backend, "cpu");
         assert!(why.starts_with("reference:"));
+    }
+
+    #[test]
+    fn f32_on_the_cpu_runs_the_free_modes_in_f64() {
+        let (b, _) = select_backend(BackendKind::Cpu, Precision::F32, Some(1)).unwrap();
+        let device = b.info().device;
+        assert!(device.contains("free (omega = 0) modes in f64"), "{device}");
+        let (b, _) = select_backend(BackendKind::Cpu, Precision::F64, Some(1)).unwrap();
+        assert!(!b.info().device.contains("modes in"), "{}", b.info().device);
     }
 
     #[test]
