@@ -71,12 +71,30 @@ pub struct MixedBackend {
     low: Box<dyn Backend>,
     high: Box<dyn Backend>,
     split: Split,
+    /// Whether a batch advances its two halves at the same time (see [`MixedBackend::side_by_side`]).
+    side_by_side: bool,
 }
 
 impl MixedBackend {
-    /// Runs the modes `split` selects on `high` and the others on `low`.
+    /// Runs the modes `split` selects on `high` and the others on `low`, one half after the
+    /// other (on the CPU both halves use the same cores, and `--threads` stays a bound).
     pub fn new(low: Box<dyn Backend>, high: Box<dyn Backend>, split: Split) -> Self {
-        Self { low, high, split }
+        Self {
+            low,
+            high,
+            split,
+            side_by_side: false,
+        }
+    }
+
+    /// The same, advancing the two halves at the same time (two threads): for a GPU `low`,
+    /// whose `advance` waits for its device while the CPU (or a second device queue) runs
+    /// `high`. The results do not depend on it.
+    pub fn side_by_side(self, on: bool) -> Self {
+        Self {
+            side_by_side: on,
+            ..self
+        }
     }
 
     /// The modes (0-based) a batch of `spec` runs on the f64 backend.
@@ -126,6 +144,7 @@ impl Backend for MixedBackend {
             low_modes,
             high_modes,
             high_out: Vec::new(),
+            side_by_side: self.side_by_side,
         }))
     }
 }
@@ -163,6 +182,8 @@ struct MixedBatch {
     high_modes: Vec<usize>,
     /// The f64 batch's outputs of the current chunk.
     high_out: Vec<f64>,
+    /// Advance the halves at the same time.
+    side_by_side: bool,
 }
 
 impl Batch for MixedBatch {
@@ -173,16 +194,21 @@ impl Batch for MixedBatch {
     fn advance(&mut self, steps: usize, inputs: &[f64], outputs: &mut [f64]) -> Result<()> {
         check_advance_lengths(&self.spec, steps, inputs, outputs)?;
         self.high_out.resize(outputs.len(), 0.0);
-        // The two halves are independent until their outputs are added: run them side by side
-        // (a GPU f32 batch waits for its device while the CPU advances the f64 modes).
         let (low, high) = (&mut self.low, &mut self.high);
         let high_out = &mut self.high_out;
-        let (a, b) = rayon::join(
-            || low.advance(steps, inputs, outputs),
-            || high.advance(steps, inputs, high_out),
-        );
-        a?;
-        b?;
+        if self.side_by_side {
+            // Independent until their outputs are added.
+            let (a, b) = std::thread::scope(|s| {
+                let h = s.spawn(|| high.advance(steps, inputs, high_out));
+                let a = low.advance(steps, inputs, outputs);
+                (a, h.join())
+            });
+            a?;
+            b.map_err(|_| Error::Numerical("the f64 half of a mixed batch panicked".into()))??;
+        } else {
+            low.advance(steps, inputs, outputs)?;
+            high.advance(steps, inputs, high_out)?;
+        }
         for (y, h) in outputs.iter_mut().zip(&self.high_out) {
             *y += h;
         }
@@ -384,6 +410,28 @@ mod tests {
             e_plain > 1e3 * e_mixed.max(1e-14),
             "plain f32 {e_plain:e}, mixed {e_mixed:e}"
         );
+    }
+
+    /// Advancing the halves at the same time changes nothing: the same bits.
+    #[test]
+    fn side_by_side_gives_the_same_outputs() {
+        let spec = spec();
+        let steps = 25;
+        let u = inputs(&spec, steps);
+        let run = |on: bool| {
+            let mixed = MixedBackend::new(
+                Box::new(SimdBackend::new(Precision::F32, Some(1))),
+                Box::new(SimdBackend::new(Precision::F64, Some(1))),
+                Split::free_modes(),
+            )
+            .side_by_side(on);
+            let mut batch = mixed.create_batch(&spec).unwrap();
+            let mut y = vec![0.0; spec.n_cases * steps * spec.n_outputs()];
+            batch.advance(steps, &u, &mut y).unwrap();
+            batch.advance(steps, &u, &mut y).unwrap();
+            (y, batch.state().unwrap())
+        };
+        assert_eq!(run(true), run(false));
     }
 
     #[test]

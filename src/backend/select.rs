@@ -107,7 +107,10 @@ fn gpu_f32(list: &AdapterList, i: usize, threads: Option<usize>) -> Result<Box<d
     } else {
         Box::new(SimdBackend::new(Precision::F64, threads))
     };
-    Ok(Box::new(MixedBackend::new(low, high, Split::free_modes())))
+    // Side by side: the f64 half runs while `low` waits for the device.
+    Ok(Box::new(
+        MixedBackend::new(low, high, Split::free_modes()).side_by_side(true),
+    ))
 }
 
 /// The backend for `--backend kind --precision precision` (`threads` for the CPU backends), and a
