@@ -29,6 +29,7 @@
 pub mod coef;
 pub mod gpu;
 pub mod host;
+pub mod mixed;
 pub mod reference;
 pub mod select;
 pub mod simd;
