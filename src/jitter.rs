@@ -15,12 +15,16 @@
 //! The second metric is the RMS about the window mean,
 //! `sqrt(mean((x - mean(x))^2))` over the same windows, maximised the same way.
 //!
-//! Everything streams: [`PeakToPeak`] keeps two monotonic deques (O(1)
-//! amortised per sample, at most `w` entries each), [`JitterMeter`] runs any
-//! list of windows over one signal and keeps at most `max w + 1` samples for the
-//! RMS, and [`JitterBank`] runs one meter per (case, channel) on the chunks
-//! backends produce. [`brute_force_peak_to_peak`] and [`brute_force_rms`] are
-//! the O(n w) references the tests compare against. See `docs/jitter.md`.
+//! Everything streams, in memory that does not grow with the record and only
+//! up to a cap with the window: [`PeakToPeak`] keeps two monotonic deques (O(1)
+//! amortised per sample, at most [`DEQUE_CAP`] + 1 entries each, exact while no
+//! deque needed more, a rigorous bracket after), [`JitterMeter`] runs any list
+//! of windows over one signal (exact RMS from a ring of samples up to
+//! [`EXACT_RMS_MAX_SAMPLES`], bracketed RMS from [`RMS_BLOCKS`] block moments
+//! beyond), and [`JitterBank`] runs one meter per (case, channel) on the chunks
+//! backends produce. [`WindowJitter`] says which values are exact and bounds the
+//! others; docs/jitter.md states every bound. [`brute_force_peak_to_peak`] and [`brute_force_rms`] are
+//! the O(n w) references the tests compare against.
 //!
 //! ## Non-finite samples
 //! A NaN or infinite sample *poisons* every window that contains it: the
@@ -55,6 +59,26 @@ pub fn window_samples(window_s: f64, dt: f64) -> usize {
     (steps as usize).saturating_add(1)
 }
 
+/// Default cap `K` on the entries of each monotonic deque of a [`PeakToPeak`].
+///
+/// A deque never holds more than `K + 1` entries; while none has needed more
+/// than `K`, the peak-to-peak is exact. Real oscillating signals keep the
+/// deques short; slow drifts do not (docs/jitter.md has the lengths measured
+/// on the EOS A-1 scenarios, which chose this value).
+pub const DEQUE_CAP: usize = 2048;
+
+/// Longest window, in samples, whose RMS is computed exactly (sliding Welford
+/// over a ring of the window's samples: 8 bytes a sample). Longer windows use
+/// [`RMS_BLOCKS`] block moments and report a rigorous bracket.
+pub const EXACT_RMS_MAX_SAMPLES: usize = 4096;
+
+/// Number of blocks `NB` the RMS of a window longer than
+/// [`EXACT_RMS_MAX_SAMPLES`] is built from: blocks of `B = ceil(w / NB)` samples.
+pub const RMS_BLOCKS: usize = 512;
+
+/// Bytes of one deque entry (index, value).
+const ENTRY_BYTES: usize = std::mem::size_of::<(u64, f64)>();
+
 /// Maximum that propagates NaN (`f64::max` would drop it).
 fn nan_max(acc: f64, v: f64) -> f64 {
     if acc.is_nan() || v.is_nan() {
@@ -64,13 +88,175 @@ fn nan_max(acc: f64, v: f64) -> f64 {
     }
 }
 
-/// Streaming sliding-window peak-to-peak over windows of `w` samples.
+/// Appends `(i, x)` to a deque whose values strictly decrease front to back,
+/// first popping the entries `x` dominates (equal ones too: the newer sample
+/// outlives the older, so keeping it alone is enough). The allocation grows
+/// geometrically but never past `max_len` entries; callers keep `len < max_len`
+/// before the call.
+fn push_decreasing(q: &mut VecDeque<(u64, f64)>, i: u64, x: f64, max_len: usize) {
+    while q.back().is_some_and(|&(_, v)| v <= x) {
+        q.pop_back();
+    }
+    if q.len() == q.capacity() {
+        debug_assert!(q.len() < max_len, "deque at its bound before a push");
+        let extra = q.len().max(8).min(max_len.saturating_sub(q.len())).max(1);
+        q.reserve_exact(extra);
+    }
+    q.push_back((i, x));
+}
+
+/// Shortens a decreasing deque in place by merging adjacent pairs of entries
+/// `(a, b)` into `pick(a, b)`, preferring pairs close in value: scanning from
+/// the front, a pair is merged when its value gap is at most twice the mean gap
+/// of the deque (the newest, back entry is left alone, so the sample just pushed
+/// stays). Fewer than half the gaps exceed twice the mean, and a left-to-right
+/// greedy pairing takes at least a third of the eligible ones, so each call
+/// removes at least about a sixth of the entries: O(len) work per `len / 6`
+/// pushes, O(1) amortised. Small gaps first keeps the bracket tight where the
+/// staircase is dense (a slow drift) and exact where values are far apart.
+fn compress(q: &mut VecDeque<(u64, f64)>, pick: fn((u64, f64), (u64, f64)) -> (u64, f64)) {
+    let s = q.make_contiguous();
+    // Entries 0..n may be paired; s[n] is the back.
+    let n = s.len().saturating_sub(1);
+    let threshold = if n >= 3 {
+        2.0 * (s[0].1 - s[n - 1].1) / (n - 1) as f64
+    } else {
+        f64::INFINITY
+    };
+    let (mut out, mut k) = (0, 0);
+    while k + 1 < n {
+        if s[k].1 - s[k + 1].1 <= threshold {
+            s[out] = pick(s[k], s[k + 1]);
+            k += 2;
+        } else {
+            s[out] = s[k];
+            k += 1;
+        }
+        out += 1;
+    }
+    while k < s.len() {
+        s[out] = s[k];
+        out += 1;
+        k += 1;
+    }
+    q.truncate(out);
+}
+
+/// Upper compression: `(j1, v1), (j2, v2)` (j1 < j2, v1 > v2) becomes `(j2, v1)`.
+///
+/// Invariant kept (the *cover*): every finite sample `k` of the window has an
+/// entry `(j, v)` with `j >= k` and `v >= x_k`. The merged entry covers what
+/// both did (`j2 >= j1`, `v1 > v2`), values still strictly decrease and indices
+/// increase, and it expires no earlier than `j2` did. With the cover, the front
+/// (the largest value, all entries being in the window after expiry) is `>=`
+/// every sample of the window: an upper bound on the window maximum.
+fn merge_up(a: (u64, f64), b: (u64, f64)) -> (u64, f64) {
+    (b.0, a.1)
+}
+
+/// Lower compression: drops the older entry of the pair. Every entry left is a
+/// real sample of the record, so once the expired ones are gone the front is a
+/// sample of the window: a lower bound on the window maximum.
+fn drop_older(_a: (u64, f64), b: (u64, f64)) -> (u64, f64) {
+    b
+}
+
+/// Sliding maximum of one side of a [`PeakToPeak`] (the minimum side is fed
+/// `-x`), exact until a deque would pass the cap, bracketed from then on.
+#[derive(Debug, Clone)]
+struct SlidingMax {
+    /// While `lower` is `None`, the exact monotonic deque (values strictly
+    /// decreasing front to back, indices increasing: the front is the window
+    /// maximum). After the first compression, the upper deque ([`merge_up`]).
+    upper: VecDeque<(u64, f64)>,
+    /// From the first compression on, the lower deque ([`drop_older`]).
+    lower: Option<VecDeque<(u64, f64)>>,
+}
+
+impl SlidingMax {
+    fn new() -> Self {
+        Self {
+            upper: VecDeque::new(),
+            lower: None,
+        }
+    }
+
+    /// Adds finite sample `x` at index `i`. A deque left with more than `cap`
+    /// entries is compressed, which keeps every length `<= cap + 1 <= max_len`.
+    fn push(&mut self, i: u64, x: f64, cap: usize, max_len: usize) {
+        push_decreasing(&mut self.upper, i, x, max_len);
+        if let Some(lower) = &mut self.lower {
+            push_decreasing(lower, i, x, max_len);
+            if lower.len() > cap {
+                compress(lower, drop_older);
+            }
+        }
+        if self.upper.len() > cap {
+            if self.lower.is_none() {
+                // Both bounds start from the exact deque, so they agree up to here.
+                let mut lower = self.upper.clone();
+                compress(&mut lower, drop_older);
+                self.lower = Some(lower);
+            }
+            compress(&mut self.upper, merge_up);
+        }
+    }
+
+    /// Drops the entries whose index is before `start`, the window's first.
+    fn expire(&mut self, start: u64) {
+        while self.upper.front().is_some_and(|&(j, _)| j < start) {
+            self.upper.pop_front();
+        }
+        if let Some(lower) = &mut self.lower {
+            while lower.front().is_some_and(|&(j, _)| j < start) {
+                lower.pop_front();
+            }
+        }
+    }
+
+    /// `(upper, lower)` bounds on the window maximum (equal while exact); `None`
+    /// if the window holds no finite sample.
+    fn fronts(&self) -> Option<(f64, f64)> {
+        let hi = self.upper.front()?.1;
+        let lo = match &self.lower {
+            Some(lower) => lower.front()?.1,
+            None => hi,
+        };
+        Some((hi, lo))
+    }
+
+    fn compressed(&self) -> bool {
+        self.lower.is_some()
+    }
+
+    fn heap_bytes(&self) -> usize {
+        let lower = self.lower.as_ref().map_or(0, VecDeque::capacity);
+        (self.upper.capacity() + lower) * ENTRY_BYTES
+    }
+}
+
+/// Streaming sliding-window peak-to-peak over windows of `w` samples, in
+/// bounded memory.
 ///
 /// Each [`push`](Self::push) returns the peak-to-peak (max - min) of the window
 /// of `w` samples ending at that sample; while fewer than `w` samples have been
 /// seen, of all the samples so far. Two monotonic deques (a decreasing one for
 /// the maximum, an increasing one for the minimum) give O(1) amortised time per
-/// sample and hold at most `w` entries each: memory O(w), never O(record).
+/// sample.
+///
+/// **Memory bound.** Each deque holds at most `min(w, K) + 1` entries
+/// (`K` = [`DEQUE_CAP`] unless set with [`with_deque_cap`](Self::with_deque_cap)).
+/// While no deque has needed more than `K`, the result is exact (bit for bit the
+/// plain monotonic-deque result). When one would, that side switches to a
+/// rigorous bracket: an upper deque whose adjacent pairs are merged
+/// (overestimates its extreme, never under) and a lower deque whose entries are
+/// dropped (underestimates); both are compressed again whenever they pass `K`
+/// (pairs closest in value first), so the cost stays O(1) amortised. Then, for every window `i`,
+/// `pp_lo(i) <= pp(i) <= pp_hi(i)`, and over the record
+/// `max pp_lo <= J <= max pp_hi` ([`max_full_bounds`](Self::max_full_bounds)).
+/// [`push`](Self::push), [`current`](Self::current) and
+/// [`max_full`](Self::max_full) give the upper bound, the conservative figure
+/// for a requirement.
 ///
 /// [`max_full`](Self::max_full) is the largest peak-to-peak over all *full*
 /// windows (exactly `w` samples). If the record is shorter than the window
@@ -80,31 +266,44 @@ fn nan_max(acc: f64, v: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub struct PeakToPeak {
     w: usize,
+    /// Cap `K` on each deque's entries.
+    cap: usize,
+    /// `min(w, K) + 1`: the most entries a deque can hold, just after a push.
+    max_len: usize,
     /// Samples seen.
     count: u64,
-    /// (index, value), values strictly decreasing front to back: the front is the window maximum.
-    max_q: VecDeque<(u64, f64)>,
-    /// (index, value), values strictly increasing front to back: the front is the window minimum.
-    min_q: VecDeque<(u64, f64)>,
+    max_side: SlidingMax,
+    /// Fed `-x`: its maximum is minus the window minimum.
+    min_side: SlidingMax,
     /// Index of the latest non-finite sample.
     last_bad: Option<u64>,
-    /// Peak-to-peak of the latest window.
-    latest: f64,
-    /// Maximum over full windows so far (-inf before the first one, NaN once poisoned).
-    best_full: f64,
+    /// `[lower, upper]` peak-to-peak of the latest window.
+    latest: [f64; 2],
+    /// `[lower, upper]` maximum over full windows so far (-inf before the first one, NaN once poisoned).
+    best_full: [f64; 2],
 }
 
 impl PeakToPeak {
-    /// A tracker for windows of `window_samples` samples (0 is taken as 1).
+    /// A tracker for windows of `window_samples` samples (0 is taken as 1),
+    /// deques capped at [`DEQUE_CAP`] entries.
     pub fn new(window_samples: usize) -> Self {
+        Self::with_deque_cap(window_samples, DEQUE_CAP)
+    }
+
+    /// A tracker whose deques are capped at `cap` entries (at least 2).
+    pub fn with_deque_cap(window_samples: usize, cap: usize) -> Self {
+        let w = window_samples.max(1);
+        let cap = cap.max(2);
         Self {
-            w: window_samples.max(1),
+            w,
+            cap,
+            max_len: w.min(cap) + 1,
             count: 0,
-            max_q: VecDeque::new(),
-            min_q: VecDeque::new(),
+            max_side: SlidingMax::new(),
+            min_side: SlidingMax::new(),
             last_bad: None,
-            latest: f64::NAN,
-            best_full: f64::NEG_INFINITY,
+            latest: [f64::NAN; 2],
+            best_full: [f64::NEG_INFINITY; 2],
         }
     }
 
@@ -120,47 +319,56 @@ impl PeakToPeak {
 
     /// Adds sample `x`; returns the peak-to-peak of the window ending at it
     /// (over all samples so far while the window is not yet full; NaN if the
-    /// window holds a non-finite sample).
+    /// window holds a non-finite sample). Exact while
+    /// [`compressed`](Self::compressed) is false, else the upper bound.
     pub fn push(&mut self, x: f64) -> f64 {
         let i = self.count;
         self.count += 1;
         // First index inside the window ending at i.
         let start = self.count.saturating_sub(self.w as u64);
         if x.is_finite() {
-            // Equal values are popped too: the newer one outlives the older, so keeping it alone is enough.
-            while self.max_q.back().is_some_and(|&(_, v)| v <= x) {
-                self.max_q.pop_back();
-            }
-            self.max_q.push_back((i, x));
-            while self.min_q.back().is_some_and(|&(_, v)| v >= x) {
-                self.min_q.pop_back();
-            }
-            self.min_q.push_back((i, x));
+            self.max_side.push(i, x, self.cap, self.max_len);
+            // Negation is exact, so this side is the minimum deque of the plain algorithm mirrored.
+            self.min_side.push(i, -x, self.cap, self.max_len);
         } else {
             // Kept out of the deques: comparisons with NaN would break their order.
             self.last_bad = Some(i);
         }
-        while self.max_q.front().is_some_and(|&(j, _)| j < start) {
-            self.max_q.pop_front();
-        }
-        while self.min_q.front().is_some_and(|&(j, _)| j < start) {
-            self.min_q.pop_front();
-        }
-        let pp = match (self.last_bad, self.max_q.front(), self.min_q.front()) {
-            (Some(b), _, _) if b >= start => f64::NAN,
-            (_, Some(&(_, hi)), Some(&(_, lo))) => hi - lo,
-            // Unreachable: a window without a bad sample holds at least one finite one.
-            _ => f64::NAN,
+        self.max_side.expire(start);
+        self.min_side.expire(start);
+        let pp = match (
+            self.last_bad,
+            self.max_side.fronts(),
+            self.min_side.fronts(),
+        ) {
+            (Some(b), _, _) if b >= start => [f64::NAN; 2],
+            // hi + (-lo) is hi - lo in IEEE arithmetic: bitwise the plain result while exact.
+            // Upper: the max side's upper bound less the min's lower bound; lower: the reverse.
+            (_, Some((max_hi, max_lo)), Some((neg_min_hi, neg_min_lo))) => {
+                [max_lo + neg_min_lo, max_hi + neg_min_hi]
+            }
+            // Unreachable: a window without a bad sample holds at least one finite one,
+            // and compression never drops the newest entry.
+            _ => [f64::NAN; 2],
         };
         self.latest = pp;
         if self.count >= self.w as u64 {
-            self.best_full = nan_max(self.best_full, pp);
+            self.best_full = [
+                nan_max(self.best_full[0], pp[0]),
+                nan_max(self.best_full[1], pp[1]),
+            ];
         }
-        pp
+        pp[1]
     }
 
-    /// Peak-to-peak of the latest window (NaN before the first sample).
+    /// Peak-to-peak of the latest window (NaN before the first sample; the
+    /// upper bound once compressed).
     pub fn current(&self) -> f64 {
+        self.latest[1]
+    }
+
+    /// `[lower, upper]` bounds on the peak-to-peak of the latest window (equal while exact).
+    pub fn current_bounds(&self) -> [f64; 2] {
         self.latest
     }
 
@@ -170,12 +378,27 @@ impl PeakToPeak {
         self.count < self.w as u64
     }
 
+    /// Whether a deque has passed the cap, so that results may be bracketed
+    /// rather than exact (see [`max_full_bounds`](Self::max_full_bounds)).
+    pub fn compressed(&self) -> bool {
+        self.max_side.compressed() || self.min_side.compressed()
+    }
+
     /// The maximum peak-to-peak over all full windows; if the record is shorter
     /// than the window ([`clamped`](Self::clamped)), the peak-to-peak of the
     /// whole record. NaN for an empty record or one with a non-finite sample.
+    /// The upper bound of [`max_full_bounds`](Self::max_full_bounds).
     pub fn max_full(&self) -> f64 {
+        self.max_full_bounds()[1]
+    }
+
+    /// `[lower, upper]` bounds on [`max_full`](Self::max_full)'s quantity:
+    /// `lower <= J <= upper`, equal (and exact) while not
+    /// [`compressed`](Self::compressed); if they are equal after compression the
+    /// value is exact too.
+    pub fn max_full_bounds(&self) -> [f64; 2] {
         if self.count == 0 {
-            f64::NAN
+            [f64::NAN; 2]
         } else if self.clamped() {
             // Nothing has left the window yet, so the latest window is the whole record.
             self.latest
@@ -183,19 +406,59 @@ impl PeakToPeak {
             self.best_full
         }
     }
+
+    /// Heap bytes held now (the deques' allocations).
+    pub fn heap_bytes(&self) -> usize {
+        self.max_side.heap_bytes() + self.min_side.heap_bytes()
+    }
+
+    /// Worst-case heap bytes of a tracker of `window_samples` samples with deque
+    /// cap `cap`: two sides of one deque of `min(w, K) + 1` entries, two once a
+    /// deque can pass the cap (`w >= K`), 16 bytes an entry.
+    pub fn heap_bound_bytes(window_samples: usize, cap: usize) -> u64 {
+        let (w, cap) = (window_samples.max(1) as u64, cap.max(2) as u64);
+        let deques_per_side = if w >= cap { 2 } else { 1 };
+        2 * deques_per_side * (w.min(cap) + 1) * ENTRY_BYTES as u64
+    }
 }
 
 /// The jitter of one signal over one window.
+///
+/// `None` bounds mean the value is exact (up to the rounding of its own
+/// arithmetic); `Some([lo, hi])` is a rigorous bracket of the true value
+/// (docs/jitter.md states each).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct WindowJitter {
     /// The window, seconds, as asked for.
     pub window_s: f64,
     /// Maximum peak-to-peak over all full windows (whole record if clamped), signal units.
+    /// When bracketed, the upper bound `peak_to_peak_bounds[1]`.
     pub peak_to_peak: f64,
+    /// `None` when `peak_to_peak` is exact; else `[lo, hi]` with
+    /// `lo <= true peak-to-peak <= hi` (a deque passed [`DEQUE_CAP`]).
+    pub peak_to_peak_bounds: Option<[f64; 2]>,
     /// Maximum RMS about the window mean over all full windows (whole record if clamped).
+    /// For windows longer than [`EXACT_RMS_MAX_SAMPLES`], the maximum RMS of the
+    /// block-aligned windows of `n'` in `(w - B, w]` samples, inside `rms_bounds`.
     pub rms: f64,
+    /// `None` when `rms` is exact; else `[lo, hi]` with `lo <= true RMS <= hi`.
+    pub rms_bounds: Option<[f64; 2]>,
     /// True when the record is shorter than the window: the whole record was the only window.
     pub clamped: bool,
+}
+
+impl WindowJitter {
+    /// The same result in other units: every value and bound times `factor` (> 0).
+    pub fn scaled(self, factor: f64) -> Self {
+        let scale = |b: Option<[f64; 2]>| b.map(|[lo, hi]| [lo * factor, hi * factor]);
+        Self {
+            peak_to_peak: self.peak_to_peak * factor,
+            peak_to_peak_bounds: scale(self.peak_to_peak_bounds),
+            rms: self.rms * factor,
+            rms_bounds: scale(self.rms_bounds),
+            ..self
+        }
+    }
 }
 
 /// Sliding mean and sum of squared deviations of one window: Welford add/remove
@@ -295,27 +558,318 @@ impl SlidingMoments {
     }
 }
 
+/// Count, mean and sum of squared deviations of a set of (shifted) samples.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    n: f64,
+    mean: f64,
+    m2: f64,
+}
+
+impl Moments {
+    /// Welford's update with one more value.
+    fn add(&mut self, y: f64) {
+        self.n += 1.0;
+        let d = y - self.mean;
+        self.mean += d / self.n;
+        self.m2 += d * (y - self.mean);
+    }
+
+    /// The moments of the union of two disjoint sets (Chan et al.'s combination).
+    fn merge(self, b: Moments) -> Moments {
+        if b.n == 0.0 {
+            return self;
+        }
+        if self.n == 0.0 {
+            return b;
+        }
+        let n = self.n + b.n;
+        let d = b.mean - self.mean;
+        Moments {
+            n,
+            mean: self.mean + d * (b.n / n),
+            m2: self.m2 + b.m2 + d * d * (self.n * b.n / n),
+        }
+    }
+
+    /// Inverse of [`merge`](Self::merge): the moments of `self` less the subset `b`.
+    fn without(self, b: Moments) -> Moments {
+        let na = self.n - b.n;
+        if na <= 0.0 {
+            return Moments::default();
+        }
+        if b.n == 0.0 {
+            return self;
+        }
+        // n mean = na ma + nb mb, written about `mean` so that nothing cancels at the offset.
+        let mean = self.mean + (self.mean - b.mean) * (b.n / na);
+        let d = b.mean - mean;
+        let m2 = self.m2 - b.m2 - d * d * (na * b.n / self.n);
+        Moments {
+            n: na,
+            mean,
+            m2: m2.max(0.0),
+        }
+    }
+}
+
+/// Windowed RMS of a long window from block moments, in O(`NB`) memory.
+///
+/// The record is cut into blocks of `b = ceil(w / NB)` samples; each finished
+/// block's moments (about a common `shift`, as in [`SlidingMoments`]) are kept
+/// while they fit in the window. At sample `i` the statistic is the exact
+/// (shifted Welford + Chan) RMS of the *block-aligned* window: the current
+/// partial block of `p` samples plus the `m = floor((w - p) / b)` whole blocks
+/// before it, `n' = p + m b` samples with `w - b < n' <= w`, all inside the
+/// `w`-sample window ending at `i`. With `SS` sums of squared deviations about
+/// each set's own mean and `R` the `w`-window's range (bounded above by the
+/// peak-to-peak upper bound):
+///
+/// ```text
+/// SS_n' <= SS_w <= SS_n' + E,  E = min((w - n') R^2, M2_d + n_d (mean_d - mean_n')^2)
+/// ```
+///
+/// (the `w`-window's mean minimises its sum of squares, so `SS_w` is at most
+/// that about the `n'`-mean; each left-out sample differs from it by at most
+/// `R`, and they all lie in the last dropped block `d`), so
+/// `sqrt(SS_n' / w) <= rms_w <= sqrt((SS_n' + E) / w)` for every window and,
+/// taking maxima, for the result. The reported value is the maximum of
+/// `min(sqrt(SS_n' / n'), hi)` over the windows: inside the same bracket. Records shorter than the
+/// window are exact (`n'` is the whole record).
+///
+/// The sliding aggregate of whole blocks is updated by Chan add/remove and
+/// recomputed exactly from the stored blocks (and the shift re-centred on the
+/// window mean) every `w / b` blocks, so removal error spans at most about
+/// `2 NB` updates.
+#[derive(Debug, Clone)]
+struct BlockMoments {
+    w: usize,
+    /// Block length `b`.
+    b: usize,
+    /// `floor(w / b) <= NB`: the most whole blocks the window can hold.
+    max_blocks: usize,
+    shift: f64,
+    /// Whole blocks inside the block-aligned window, oldest first.
+    blocks: VecDeque<Moments>,
+    /// The merge of `blocks`.
+    agg: Moments,
+    /// The block that left `blocks` last: it holds every sample of the `w`-window
+    /// that the block-aligned window leaves out.
+    last_dropped: Moments,
+    /// The current partial block and its length in samples (finite or not).
+    part: Moments,
+    part_len: usize,
+    blocks_since_recompute: usize,
+    /// Squared RMS of the latest block-aligned window.
+    latest_sq: f64,
+    /// Maximum over full windows of the squared estimate, lower and upper bounds.
+    best_sq: [f64; 3],
+}
+
+impl BlockMoments {
+    fn new(w: usize, nb: usize) -> Self {
+        let b = w.div_ceil(nb.max(1)).max(1);
+        Self {
+            w,
+            b,
+            max_blocks: w / b,
+            shift: 0.0,
+            blocks: VecDeque::new(),
+            agg: Moments::default(),
+            last_dropped: Moments::default(),
+            part: Moments::default(),
+            part_len: 0,
+            blocks_since_recompute: 0,
+            latest_sq: f64::NAN,
+            best_sq: [f64::NEG_INFINITY; 3],
+        }
+    }
+
+    /// Adds sample `x`. `range_hi` bounds the range of the `w`-window ending at
+    /// it from above, `full` says that window is full, `poisoned` that it holds
+    /// a non-finite sample.
+    fn push(&mut self, x: f64, range_hi: f64, full: bool, poisoned: bool) {
+        if x.is_finite() {
+            if self.agg.n == 0.0 && self.part.n == 0.0 {
+                // Nothing depends on the old shift: start from this sample.
+                self.shift = x;
+            }
+            self.part.add(x - self.shift);
+        }
+        self.part_len += 1;
+        if self.part_len == self.b {
+            self.finish_block();
+        }
+        // Whole blocks that no longer fit beside the partial one leave.
+        while self.blocks.len() > (self.w - self.part_len) / self.b {
+            self.drop_oldest();
+        }
+        let all = self.agg.merge(self.part);
+        let ss = all.m2.max(0.0);
+        let est_sq = if poisoned { f64::NAN } else { ss / all.n };
+        self.latest_sq = est_sq;
+        if full {
+            let (w, n_pos) = (
+                self.w as f64,
+                (self.blocks.len() * self.b + self.part_len) as f64,
+            );
+            let (lo, hi) = if poisoned {
+                (f64::NAN, f64::NAN)
+            } else {
+                (
+                    ss / w,
+                    (ss + self.left_out_bound(all, w - n_pos, range_hi)) / w,
+                )
+            };
+            // The estimate is >= lo; held to <= hi, it stays inside this window's bracket
+            // (the block term of E can make hi smaller than the n'-window's own RMS).
+            self.best_sq = [
+                nan_max(self.best_sq[0], est_sq.min(hi)),
+                nan_max(self.best_sq[1], lo),
+                nan_max(self.best_sq[2], hi),
+            ];
+        }
+    }
+
+    /// Bound on `sum (x - mean')^2` over the `left_out = w - n'` samples of the
+    /// `w`-window outside the block-aligned one (`mean'` its mean): each differs
+    /// from `mean'` by at most the range, and they are a subset of the last
+    /// dropped block `d`, whose sum about `mean'` is `M2_d + n_d (mean_d - mean')^2`.
+    /// The smaller of the two.
+    fn left_out_bound(&self, aligned: Moments, left_out: f64, range_hi: f64) -> f64 {
+        if left_out <= 0.0 {
+            return 0.0;
+        }
+        let d = self.last_dropped;
+        let by_block = d.m2 + d.n * (d.mean - aligned.mean) * (d.mean - aligned.mean);
+        (left_out * range_hi * range_hi).min(by_block)
+    }
+
+    fn drop_oldest(&mut self) {
+        if let Some(old) = self.blocks.pop_front() {
+            self.agg = self.agg.without(old);
+            self.last_dropped = old;
+        }
+    }
+
+    /// Moves the full partial block into the stored ones (making room first, so
+    /// at most `max_blocks` are ever held) and recomputes the aggregate now and then.
+    fn finish_block(&mut self) {
+        while self.blocks.len() >= self.max_blocks {
+            self.drop_oldest();
+        }
+        if self.blocks.len() == self.blocks.capacity() {
+            let extra = self
+                .blocks
+                .len()
+                .max(8)
+                .min(self.max_blocks - self.blocks.len());
+            self.blocks.reserve_exact(extra.max(1));
+        }
+        self.blocks.push_back(self.part);
+        self.agg = self.agg.merge(self.part);
+        self.part = Moments::default();
+        self.part_len = 0;
+        self.blocks_since_recompute += 1;
+        if self.blocks_since_recompute >= self.max_blocks {
+            self.recompute();
+        }
+    }
+
+    /// Exact aggregate from the stored blocks, then the shift re-centred on its mean
+    /// (the partial block is empty here, so only stored means move).
+    fn recompute(&mut self) {
+        self.agg = self
+            .blocks
+            .iter()
+            .fold(Moments::default(), |acc, &b| acc.merge(b));
+        if self.agg.n > 0.0 {
+            let new_shift = self.shift + self.agg.mean;
+            let delta = new_shift - self.shift;
+            let dropped = std::iter::once(&mut self.last_dropped);
+            for blk in self.blocks.iter_mut().chain(dropped).filter(|b| b.n > 0.0) {
+                blk.mean -= delta;
+            }
+            self.agg.mean -= delta;
+            self.shift = new_shift;
+        }
+        self.blocks_since_recompute = 0;
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.blocks.capacity() * std::mem::size_of::<Moments>()
+    }
+
+    /// Worst-case heap bytes: `max_blocks` stored blocks.
+    fn heap_bound_bytes(&self) -> u64 {
+        (self.max_blocks * std::mem::size_of::<Moments>()) as u64
+    }
+}
+
+/// How one window's RMS is computed.
+#[derive(Debug, Clone)]
+enum WindowRms {
+    /// Exact, from the meter's ring of samples (`w <= EXACT_RMS_MAX_SAMPLES`).
+    Exact(SlidingMoments),
+    /// Bracketed, from block moments (longer windows).
+    Blocks(BlockMoments),
+}
+
 /// One window of a [`JitterMeter`].
 #[derive(Debug, Clone)]
 struct MeterWindow {
     window_s: f64,
     pp: PeakToPeak,
-    moments: SlidingMoments,
+    rms: WindowRms,
 }
 
-/// Jitter of one signal over many windows at once, streaming.
+impl MeterWindow {
+    /// The result so far (`count` samples pushed, none if `count` is 0).
+    fn result(&self, count: u64) -> WindowJitter {
+        let clamped = self.pp.clamped();
+        let [pp_lo, pp_hi] = self.pp.max_full_bounds();
+        // Bracketed only if compression happened and left a gap (equal bounds pin the value).
+        let peak_to_peak_bounds =
+            (self.pp.compressed() && pp_lo != pp_hi && !pp_hi.is_nan()).then_some([pp_lo, pp_hi]);
+        let (rms, rms_bounds) = match &self.rms {
+            _ if count == 0 => (f64::NAN, None),
+            WindowRms::Exact(m) if clamped => (m.latest, None),
+            WindowRms::Exact(m) => (m.best_full, None),
+            WindowRms::Blocks(m) if clamped => (m.latest_sq.sqrt(), None),
+            WindowRms::Blocks(m) => {
+                let [est, lo, hi] = m.best_sq.map(f64::sqrt);
+                (est, (!est.is_nan()).then_some([lo, hi]))
+            }
+        };
+        WindowJitter {
+            window_s: self.window_s,
+            peak_to_peak: pp_hi,
+            peak_to_peak_bounds,
+            rms,
+            rms_bounds,
+            clamped,
+        }
+    }
+}
+
+/// Jitter of one signal over many windows at once, streaming, in bounded memory.
 ///
 /// Push samples one at a time or in slices of any size (the results do not
-/// depend on how the record is split), then [`finish`](Self::finish). Memory is
-/// O(max window) (a ring of the last `max w + 1` samples, grown only as the
-/// record does, plus the deques of each window), time O(1) amortised per
-/// sample and window.
+/// depend on how the record is split), then [`finish`](Self::finish). Time is
+/// O(1) amortised per sample and window. Memory does not grow with the record
+/// and only up to a cap with the window length
+/// ([`memory_bound_bytes`](Self::memory_bound_bytes)): each window's
+/// [`PeakToPeak`] deques (at most `min(w, K) + 1` entries each), a ring of the
+/// last `max w + 1` samples for the windows of at most
+/// [`EXACT_RMS_MAX_SAMPLES`] samples (exact RMS), and [`RMS_BLOCKS`] block
+/// moments for each longer one (bracketed RMS).
 #[derive(Debug, Clone)]
 pub struct JitterMeter {
     dt: f64,
     windows: Vec<MeterWindow>,
     /// The last `cap` samples, sample `i` at `i % cap`; grows up to `cap` as samples arrive.
     ring: Vec<f64>,
+    /// `max w + 1` over the exact-RMS windows; 0 (no ring) if there are none.
     cap: usize,
     count: u64,
     first_bad: Option<u64>,
@@ -329,46 +883,103 @@ impl JitterMeter {
     /// Errors (place `windows`) if the list is empty, a window is not a finite
     /// positive number, or `dt` is not.
     pub fn new(dt: f64, windows_s: &[f64]) -> Result<Self> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::input(
-                "windows",
-                format!("sample spacing dt must be a positive number of seconds, got {dt}"),
-            ));
-        }
-        if windows_s.is_empty() {
-            return Err(Error::input("windows", "need at least one window"));
-        }
-        if let Some(&bad) = windows_s.iter().find(|w| !(w.is_finite() && **w > 0.0)) {
-            return Err(Error::input(
-                "windows",
-                format!("a window must be a positive number of seconds, got {bad}"),
-            ));
-        }
+        Self::with_limits(dt, windows_s, DEQUE_CAP, EXACT_RMS_MAX_SAMPLES, RMS_BLOCKS)
+    }
+
+    /// A meter with its own deque cap `K`, longest exact-RMS window `R` (samples)
+    /// and block count `NB`, for tests that force the bounded paths on short records.
+    fn with_limits(
+        dt: f64,
+        windows_s: &[f64],
+        deque_cap: usize,
+        exact_rms_max: usize,
+        rms_blocks: usize,
+    ) -> Result<Self> {
+        check_windows(dt, windows_s)?;
         let windows: Vec<MeterWindow> = windows_s
             .iter()
             .map(|&window_s| {
                 let w = window_samples(window_s, dt);
+                let rms = if w <= exact_rms_max {
+                    WindowRms::Exact(SlidingMoments::new(w))
+                } else {
+                    WindowRms::Blocks(BlockMoments::new(w, rms_blocks))
+                };
                 MeterWindow {
                     window_s,
-                    pp: PeakToPeak::new(w),
-                    moments: SlidingMoments::new(w),
+                    pp: PeakToPeak::with_deque_cap(w, deque_cap),
+                    rms,
                 }
             })
             .collect();
-        let max_w = windows
+        let cap = windows
             .iter()
-            .map(|m| m.pp.window_samples())
+            .filter_map(|m| match &m.rms {
+                WindowRms::Exact(s) => Some(s.w + 1),
+                WindowRms::Blocks(_) => None,
+            })
             .max()
-            .unwrap_or(1);
+            .unwrap_or(0);
         Ok(Self {
             dt,
             windows,
             ring: Vec::new(),
-            cap: max_w.saturating_add(1),
+            cap,
             count: 0,
             first_bad: None,
             last_bad: None,
         })
+    }
+
+    /// Worst-case memory, bytes, of a meter made by [`new`](Self::new) with these
+    /// arguments, over any record of any length: the struct itself plus every heap
+    /// allocation it can reach (allocator overhead aside). For sizing batches.
+    ///
+    /// Per window of `w` samples: `2 x (1 or 2) x (min(w, K) + 1) x 16` bytes of
+    /// deques ([`PeakToPeak::heap_bound_bytes`]), plus `floor(w / B) x 24 <= NB x 24`
+    /// bytes of blocks if `w > R`; plus `8 (max w + 1)` bytes of ring over the
+    /// windows with `w <= R`. Errors as [`new`](Self::new).
+    pub fn memory_bound_bytes(dt: f64, windows_s: &[f64]) -> Result<u64> {
+        Ok(Self::new(dt, windows_s)?.bound_bytes())
+    }
+
+    fn bound_bytes(&self) -> u64 {
+        let fixed = std::mem::size_of::<Self>()
+            + self.windows.capacity() * std::mem::size_of::<MeterWindow>()
+            + self.cap * std::mem::size_of::<f64>();
+        let per_window: u64 = self
+            .windows
+            .iter()
+            .map(|m| {
+                let pp = PeakToPeak::heap_bound_bytes(m.pp.w, m.pp.cap);
+                let rms = match &m.rms {
+                    WindowRms::Exact(_) => 0,
+                    WindowRms::Blocks(b) => b.heap_bound_bytes(),
+                };
+                pp + rms
+            })
+            .sum();
+        fixed as u64 + per_window
+    }
+
+    /// Memory held now, bytes: the struct plus its heap allocations (allocator
+    /// overhead aside). Never more than [`memory_bound_bytes`](Self::memory_bound_bytes).
+    pub fn heap_bytes(&self) -> usize {
+        let windows: usize = self
+            .windows
+            .iter()
+            .map(|m| {
+                m.pp.heap_bytes()
+                    + match &m.rms {
+                        WindowRms::Exact(_) => 0,
+                        WindowRms::Blocks(b) => b.heap_bytes(),
+                    }
+            })
+            .sum();
+        std::mem::size_of::<Self>()
+            + self.windows.capacity() * std::mem::size_of::<MeterWindow>()
+            + self.ring.capacity() * std::mem::size_of::<f64>()
+            + windows
     }
 
     /// Sample spacing, s.
@@ -407,11 +1018,49 @@ impl JitterMeter {
             self.first_bad.get_or_insert(i);
             self.last_bad = Some(i);
         }
-        // Take the leaving samples before `x` overwrites the oldest slot (cap > every w keeps them all).
+        self.slide_exact_moments(i, x);
+        self.store_in_ring(i, x);
+        self.count += 1;
+        let count = self.count;
+        let (ring, cap, last_bad) = (&self.ring, self.cap as u64, self.last_bad);
+        for mw in &mut self.windows {
+            let w = mw.pp.w;
+            let start = count.saturating_sub(w as u64);
+            let range_hi = mw.pp.push(x);
+            let poisoned = last_bad.is_some_and(|b| b >= start);
+            match &mut mw.rms {
+                WindowRms::Exact(m) => {
+                    if m.since_recompute >= w {
+                        m.recompute((start..count).map(|j| ring[(j % cap) as usize]));
+                    }
+                    let rms = if poisoned {
+                        f64::NAN
+                    } else {
+                        // Rounding can leave a tiny negative m2 where the true value is 0.
+                        (m.m2.max(0.0) / m.n as f64).sqrt()
+                    };
+                    m.latest = rms;
+                    if count >= w as u64 {
+                        m.best_full = nan_max(m.best_full, rms);
+                    }
+                }
+                WindowRms::Blocks(m) => m.push(x, range_hi, count >= w as u64, poisoned),
+            }
+        }
+    }
+
+    /// Welford remove/add on the exact-RMS windows, taking the leaving samples
+    /// before `x` overwrites the oldest ring slot (`cap` > every such `w` keeps them all).
+    fn slide_exact_moments(&mut self, i: u64, x: f64) {
         for k in 0..self.windows.len() {
-            let w = self.windows[k].moments.w as u64;
+            let WindowRms::Exact(m) = &self.windows[k].rms else {
+                continue;
+            };
+            let w = m.w as u64;
             let leaving = (i >= w).then(|| self.ring_at(i - w));
-            let m = &mut self.windows[k].moments;
+            let WindowRms::Exact(m) = &mut self.windows[k].rms else {
+                continue;
+            };
             if let Some(y) = leaving.filter(|y| y.is_finite()) {
                 m.remove(y);
             }
@@ -419,6 +1068,13 @@ impl JitterMeter {
                 m.add(x);
             }
             m.since_recompute += 1;
+        }
+    }
+
+    /// Writes sample `i` into the ring (none when no window needs it).
+    fn store_in_ring(&mut self, i: u64, x: f64) {
+        if self.cap == 0 {
+            return;
         }
         let slot = (i % self.cap as u64) as usize;
         if slot == self.ring.len() {
@@ -430,29 +1086,6 @@ impl JitterMeter {
             self.ring.push(x);
         } else {
             self.ring[slot] = x;
-        }
-        self.count += 1;
-        let count = self.count;
-        let (ring, cap, last_bad) = (&self.ring, self.cap as u64, self.last_bad);
-        for mw in &mut self.windows {
-            let w = mw.moments.w;
-            let start = count.saturating_sub(w as u64);
-            if mw.moments.since_recompute >= w {
-                mw.moments
-                    .recompute((start..count).map(|j| ring[(j % cap) as usize]));
-            }
-            mw.pp.push(x);
-            let m = &mut mw.moments;
-            let rms = if last_bad.is_some_and(|b| b >= start) {
-                f64::NAN
-            } else {
-                // Rounding can leave a tiny negative m2 where the true value is 0.
-                (m.m2.max(0.0) / m.n as f64).sqrt()
-            };
-            m.latest = rms;
-            if count >= w as u64 {
-                m.best_full = nan_max(m.best_full, rms);
-            }
         }
     }
 
@@ -468,24 +1101,29 @@ impl JitterMeter {
     pub fn finish(&self) -> Vec<WindowJitter> {
         self.windows
             .iter()
-            .map(|mw| {
-                let clamped = mw.pp.clamped();
-                let rms = if self.count == 0 {
-                    f64::NAN
-                } else if clamped {
-                    mw.moments.latest
-                } else {
-                    mw.moments.best_full
-                };
-                WindowJitter {
-                    window_s: mw.window_s,
-                    peak_to_peak: mw.pp.max_full(),
-                    rms,
-                    clamped,
-                }
-            })
+            .map(|mw| mw.result(self.count))
             .collect()
     }
+}
+
+/// Checks a meter's spacing and windows (place `windows`).
+fn check_windows(dt: f64, windows_s: &[f64]) -> Result<()> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(Error::input(
+            "windows",
+            format!("sample spacing dt must be a positive number of seconds, got {dt}"),
+        ));
+    }
+    if windows_s.is_empty() {
+        return Err(Error::input("windows", "need at least one window"));
+    }
+    if let Some(&bad) = windows_s.iter().find(|w| !(w.is_finite() && **w > 0.0)) {
+        return Err(Error::input(
+            "windows",
+            format!("a window must be a positive number of seconds, got {bad}"),
+        ));
+    }
+    Ok(())
 }
 
 /// Peak-to-peak of the window of `window_samples` samples ending at each sample
@@ -877,12 +1515,19 @@ mod tests {
         // consecutive samples (2000 per period) sum x = 0 and sum x^2 = 5000 A^2 exactly, so
         // with x_e the extra sample, rms^2 - A^2/2 = (x_e^2 (1 - 1/w) - A^2/2) / w, in
         // [-A^2/(2w), A^2/(2w)]; dividing by rms + A/sqrt2 >= A/sqrt2 gives |rms - A/sqrt2| <= A/(sqrt2 w).
+        // The exact path is forced (R raised past w); the default meter's block RMS must
+        // bracket the brute force of the same windows.
         let w = window_samples(10.0, dt);
-        let mut m = JitterMeter::new(dt, &[10.0]).unwrap();
+        let mut m = JitterMeter::with_limits(dt, &[10.0], DEQUE_CAP, w, RMS_BLOCKS).unwrap();
         m.push_slice(&x);
         let rms = m.finish()[0].rms;
         let tol = a / (2f64.sqrt() * w as f64);
         assert!((rms - a / 2f64.sqrt()).abs() <= tol, "rms {rms} tol {tol}");
+        let mut m = JitterMeter::new(dt, &[10.0]).unwrap();
+        m.push_slice(&x);
+        let r = &m.finish()[0];
+        assert!(r.rms_bounds.is_some(), "{w} samples > R: block RMS");
+        check_against_brute(r, &x, w, false);
     }
 
     #[test]
@@ -949,7 +1594,10 @@ mod tests {
         let tail = &x[x.len() - w..];
         let mean = tail.iter().sum::<f64>() / w as f64;
         let want = (tail.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / w as f64).sqrt();
-        let got = m.windows[0].moments.latest;
+        let WindowRms::Exact(moments) = &m.windows[0].rms else {
+            panic!("a 101-sample window has the exact RMS");
+        };
+        let got = moments.latest;
         assert!(
             ((got - want) / want).abs() < 1e-6,
             "tail rms {got} vs {want}"
@@ -1120,6 +1768,258 @@ mod tests {
                 prev = c;
             }
             prop_assert_eq!(whole.finish(), parts.finish());
+        }
+    }
+
+    /// Signals that force the deques past a small cap: long monotone ramps, ramps with
+    /// noise, decaying oscillations on a drift, and plain noise.
+    fn adversarial_strategy() -> impl Strategy<Value = Vec<f64>> {
+        let ramp = (1usize..3000, -5.0..5.0f64)
+            .prop_map(|(n, slope)| (0..n).map(|k| slope * k as f64).collect::<Vec<f64>>());
+        let ramp_noise = (1usize..3000, -5.0..5.0f64, 0.0..20.0f64, any::<u64>()).prop_map(
+            |(n, slope, amp, mut seed)| {
+                (0..n)
+                    .map(|k| slope * k as f64 + amp * (lcg(&mut seed) - 0.5))
+                    .collect()
+            },
+        );
+        let decaying = (1usize..3000, 0.001..0.3f64, 1e-4..1e-2f64, -1.0..1.0f64).prop_map(
+            |(n, f, decay, drift)| {
+                (0..n)
+                    .map(|k| {
+                        let t = k as f64;
+                        (-decay * t).exp() * (f * t).sin() + drift * 1e-3 * t
+                    })
+                    .collect()
+            },
+        );
+        let noise = prop::collection::vec(-1e3..1e3f64, 1..2000);
+        prop_oneof![ramp, ramp_noise, decaying, noise]
+    }
+
+    /// Meter limits that put short test records on the bounded paths: deque cap `K`,
+    /// longest exact-RMS window `R`, block count `NB`.
+    const SMALL: (usize, usize, usize) = (8, 40, 7);
+
+    fn small_meter(dt: f64, windows: &[f64]) -> JitterMeter {
+        JitterMeter::with_limits(dt, windows, SMALL.0, SMALL.1, SMALL.2).unwrap()
+    }
+
+    /// Checks one result against brute force: exact p-p and RMS where no bounds are given
+    /// (bitwise for p-p), and `lo <= brute <= hi` with `value` inside the bracket otherwise.
+    fn check_against_brute(r: &WindowJitter, x: &[f64], w: usize, exact_rms: bool) {
+        let pp = brute_force_peak_to_peak(x, w);
+        match r.peak_to_peak_bounds {
+            None => assert_eq!(r.peak_to_peak.to_bits(), pp.to_bits(), "exact p-p, w {w}"),
+            Some([lo, hi]) => {
+                // Rigorous in floating point too: each bound is one rounded sum of sample
+                // values on the right side of the true extremes, and rounding is monotone.
+                assert!(lo <= pp && pp <= hi, "p-p {pp} outside [{lo}, {hi}], w {w}");
+                assert_eq!(r.peak_to_peak, hi, "the reported p-p is the upper bound");
+            }
+        }
+        let want = brute_force_rms(x, w);
+        let scale = range(x).max(f64::MIN_POSITIVE);
+        // The bracket is rigorous in exact arithmetic; the computed bounds and the brute
+        // force each err by the RMS rounding, hence the same RMS_SQ_TOL as elsewhere.
+        let tol = RMS_SQ_TOL * scale * scale;
+        match r.rms_bounds {
+            None => {
+                assert!(
+                    exact_rms || r.clamped,
+                    "bracketed window reported exact, w {w}"
+                );
+                assert!(
+                    (r.rms * r.rms - want * want).abs() <= tol,
+                    "rms {} vs {want}, w {w}",
+                    r.rms
+                );
+            }
+            Some([lo, hi]) => {
+                assert!(!exact_rms && !r.clamped, "unexpected rms bracket, w {w}");
+                for (inside, what) in [(want, "brute"), (r.rms, "reported")] {
+                    assert!(
+                        lo * lo - tol <= inside * inside && inside * inside <= hi * hi + tol,
+                        "{what} rms {inside} outside [{lo}, {hi}], w {w}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn monotone_ramp_forces_a_bracket_that_holds() {
+        // A falling ramp keeps every sample in the max deque: with K = 8 and w = 101 it must
+        // compress, and the bracket must still hold the exact answer (100 steps of 0.5).
+        let x: Vec<f64> = (0..1000).map(|k| -0.5 * k as f64).collect();
+        let mut t = PeakToPeak::with_deque_cap(101, 8);
+        let hist: Vec<f64> = x.iter().map(|&v| t.push(v)).collect();
+        assert!(t.compressed());
+        let [lo, hi] = t.max_full_bounds();
+        assert!(lo <= 50.0 && 50.0 <= hi, "[{lo}, {hi}]");
+        assert!(t.heap_bytes() as u64 <= PeakToPeak::heap_bound_bytes(101, 8));
+        // Every window's upper bound is at least its true range.
+        for (i, h) in hist.iter().enumerate() {
+            let lo_i = (i + 1).saturating_sub(101);
+            assert!(*h >= range(&x[lo_i..=i]), "window ending at {i}");
+        }
+        // The same with the default cap is exact, bit for bit.
+        let mut exact = PeakToPeak::new(101);
+        x.iter().for_each(|&v| {
+            exact.push(v);
+        });
+        assert!(!exact.compressed());
+        assert_eq!(exact.max_full(), 50.0);
+    }
+
+    #[test]
+    fn block_rms_brackets_a_long_window() {
+        // 2000 samples of a slow sinusoid plus noise, w = 301 > R = 40 (43 blocks of 7):
+        // the RMS comes from blocks and is bracketed; the clamped whole-record case is exact.
+        let mut seed = 5;
+        let x: Vec<f64> = (0..2000)
+            .map(|k| (k as f64 * 0.01).sin() + 0.1 * lcg(&mut seed))
+            .collect();
+        let mut m = small_meter(1.0, &[300.0, 5000.0, 20.0]);
+        m.push_slice(&x);
+        let r = m.finish();
+        assert!(r[0].rms_bounds.is_some() && !r[0].clamped);
+        check_against_brute(&r[0], &x, 301, false);
+        assert!(r[1].clamped && r[1].rms_bounds.is_none());
+        check_against_brute(&r[1], &x, 5001, false);
+        check_against_brute(&r[2], &x, 21, true);
+        // The bracket is tight: its width is at most (B - 1) R^2 / w in rms^2.
+        let [lo, hi] = r[0].rms_bounds.unwrap();
+        let b = 301usize.div_ceil(SMALL.2) as f64;
+        // R_i <= pp_hi(i) <= the reported (upper-bound) peak-to-peak.
+        assert!(hi * hi - lo * lo <= (b - 1.0) * r[0].peak_to_peak.powi(2) / 301.0 * (1.0 + 1e-12));
+    }
+
+    #[test]
+    fn memory_stays_within_the_bound_over_a_long_record() {
+        // A record 100 times the longest window, ramp plus noise plus oscillation (deques
+        // long, so they compress), with small limits so every bounded path runs; and the
+        // default limits at dt = 0.1 s (1000 s = 10001 samples) over 1e6 samples.
+        let mut seed = 9;
+        let mut sample = move |k: usize| {
+            let t = k as f64;
+            -1e-3 * t + (t * 0.002).sin() + 1e-2 * lcg(&mut seed)
+        };
+        let windows = [2.0, 39.0, 700.0, 5000.0];
+        let mut m = small_meter(1.0, &windows);
+        let bound = m.bound_bytes();
+        for k in 0..500_100 {
+            m.push(sample(k));
+            if k % 50_000 == 0 {
+                assert!(
+                    m.heap_bytes() as u64 <= bound,
+                    "{} > {bound}",
+                    m.heap_bytes()
+                );
+            }
+        }
+        assert!(m.windows.iter().all(|w| w.pp.w < 700 || w.pp.compressed()));
+        assert!(m.heap_bytes() as u64 <= bound);
+        let mut m = JitterMeter::new(0.1, &DEFAULT_WINDOWS_S).unwrap();
+        let bound = JitterMeter::memory_bound_bytes(0.1, &DEFAULT_WINDOWS_S).unwrap();
+        for k in 0..1_000_100 {
+            m.push(sample(k) * 1e3);
+        }
+        assert!(
+            m.heap_bytes() as u64 <= bound,
+            "{} > {bound}",
+            m.heap_bytes()
+        );
+    }
+
+    #[test]
+    fn memory_bound_does_not_grow_with_the_window() {
+        // Past K samples the deques stop growing and past R the RMS keeps at most NB blocks:
+        // a 1e5 s window at 1 ms costs what a 10 s one does, to within the blocks' rounding.
+        let small = JitterMeter::memory_bound_bytes(1e-3, &[10.0]).unwrap();
+        let huge = JitterMeter::memory_bound_bytes(1e-3, &[1e5]).unwrap();
+        let block = std::mem::size_of::<Moments>() as u64;
+        assert!(
+            huge <= small + block * RMS_BLOCKS as u64,
+            "{huge} vs {small}"
+        );
+        let cap = (DEQUE_CAP as u64 + 1) * 16 * 4 + (RMS_BLOCKS as u64) * block;
+        let fixed =
+            (std::mem::size_of::<JitterMeter>() + std::mem::size_of::<MeterWindow>()) as u64;
+        assert!(huge <= cap + fixed, "{huge} > {}", cap + fixed);
+        assert!(JitterMeter::memory_bound_bytes(0.0, &[1.0]).is_err());
+    }
+
+    #[test]
+    fn bounded_paths_poison_and_clamp_as_before() {
+        let mut x: Vec<f64> = (0..3000).map(|k| -(k as f64) * 0.01).collect();
+        x[1200] = f64::NAN;
+        let mut m = small_meter(1.0, &[100.0, 400.0]);
+        m.push_slice(&x);
+        assert_eq!(m.first_non_finite(), Some(1200));
+        for r in m.finish() {
+            assert!(r.peak_to_peak.is_nan() && r.rms.is_nan(), "{r:?}");
+            assert!(r.peak_to_peak_bounds.is_none() && r.rms_bounds.is_none());
+        }
+        // Clamped: the whole record (monotone, so the deques compressed) is the only window.
+        let y = &x[..300];
+        let mut m = small_meter(1.0, &[1000.0]);
+        m.push_slice(y);
+        let r = &m.finish()[0];
+        assert!(r.clamped && m.windows[0].pp.compressed());
+        check_against_brute(r, y, 1001, false);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        #[test]
+        fn bounded_paths_match_brute_force(x in adversarial_strategy(), w in 1usize..400) {
+            // dt = 1 s: a window of W s is W + 1 samples. The second window is bracketed
+            // whenever it exceeds R; the third stays on the exact RMS path.
+            let windows = [(w - 1).max(1) as f64, (w + SMALL.1) as f64, 3.0];
+            let mut m = small_meter(1.0, &windows);
+            m.push_slice(&x);
+            for (r, &wl) in m.finish().iter().zip(&m.window_lengths()) {
+                check_against_brute(r, &x, wl, wl <= SMALL.1);
+            }
+            // History bounds per window against the scan of that window.
+            let mut t = PeakToPeak::with_deque_cap(w, SMALL.0);
+            for (i, &v) in x.iter().enumerate() {
+                t.push(v);
+                let [lo, hi] = t.current_bounds();
+                let truth = range(&x[(i + 1).saturating_sub(w)..=i]);
+                prop_assert!(lo <= truth && truth <= hi, "i {}: {} not in [{}, {}]", i, truth, lo, hi);
+                if !t.compressed() {
+                    prop_assert_eq!(lo.to_bits(), truth.to_bits());
+                }
+            }
+        }
+
+        #[test]
+        fn bounded_paths_ignore_chunk_splits(x in adversarial_strategy(),
+                                             cuts in prop::collection::vec(0usize..3000, 0..8)) {
+            let windows = [5.0, 60.0, 700.0];
+            let mut whole = small_meter(1.0, &windows);
+            whole.push_slice(&x);
+            let mut cuts: Vec<usize> = cuts.into_iter().map(|c| c % (x.len() + 1)).collect();
+            cuts.sort_unstable();
+            let mut parts = small_meter(1.0, &windows);
+            let mut prev = 0;
+            for c in cuts.into_iter().chain([x.len()]) {
+                parts.push_slice(&x[prev..c]);
+                prev = c;
+            }
+            let (a, b) = (whole.finish(), parts.finish());
+            // Bitwise, NaN included (PartialEq would call NaN != NaN).
+            let bits = |r: &[WindowJitter]| -> Vec<u64> {
+                r.iter().flat_map(|w| {
+                    let [a, b] = w.peak_to_peak_bounds.unwrap_or([0.0; 2]);
+                    let [c, d] = w.rms_bounds.unwrap_or([0.0; 2]);
+                    [w.peak_to_peak, w.rms, a, b, c, d].map(f64::to_bits)
+                }).collect()
+            };
+            prop_assert_eq!(bits(&a), bits(&b));
         }
     }
 }

@@ -195,10 +195,13 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
             .finish()
             .iter()
             .map(|w| {
+                let w = w.clone().scaled(scale);
                 serde_json::json!({
                     "window_s": w.window_s,
-                    "peak_to_peak": w.peak_to_peak * scale,
-                    "rms": w.rms * scale,
+                    "peak_to_peak": w.peak_to_peak,
+                    "peak_to_peak_bounds": w.peak_to_peak_bounds,
+                    "rms": w.rms,
+                    "rms_bounds": w.rms_bounds,
                     "clamped_to_record": w.clamped,
                 })
             })

@@ -620,7 +620,9 @@ mod tests {
                         .map(|(p2p, rms)| WindowJitter {
                             window_s: 1.0,
                             peak_to_peak: p2p,
+                            peak_to_peak_bounds: None,
                             rms,
+                            rms_bounds: None,
                             clamped: false,
                         })
                         .collect()

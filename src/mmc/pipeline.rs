@@ -735,11 +735,7 @@ impl Study {
                     .map(|mt| {
                         mt.finish()
                             .into_iter()
-                            .map(|w| WindowJitter {
-                                peak_to_peak: w.peak_to_peak * ARCSEC_PER_RAD,
-                                rms: w.rms * ARCSEC_PER_RAD,
-                                ..w
-                            })
+                            .map(|w| w.scaled(ARCSEC_PER_RAD))
                             .collect()
                     })
                     .collect(),
