@@ -439,7 +439,8 @@ pub struct WindowJitter {
     pub peak_to_peak_bounds: Option<[f64; 2]>,
     /// Maximum RMS about the window mean over all full windows (whole record if clamped).
     /// For windows longer than [`EXACT_RMS_MAX_SAMPLES`], the maximum RMS of the
-    /// block-aligned windows of `n'` in `(w - B, w]` samples, inside `rms_bounds`.
+    /// block-aligned windows of `n'` in `(w - B, w]` samples, each held inside its
+    /// window's bracket, so inside `rms_bounds`.
     pub rms: f64,
     /// `None` when `rms` is exact; else `[lo, hi]` with `lo <= true RMS <= hi`.
     pub rms_bounds: Option<[f64; 2]>,
