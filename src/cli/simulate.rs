@@ -193,9 +193,9 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         };
         let windows: Vec<_> = meter
             .finish()
-            .iter()
+            .into_iter()
             .map(|w| {
-                let w = w.clone().scaled(scale);
+                let w = w.scaled(scale);
                 serde_json::json!({
                     "window_s": w.window_s,
                     "peak_to_peak": w.peak_to_peak,
