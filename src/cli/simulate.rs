@@ -197,12 +197,15 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
         };
         let windows: Vec<_> = meter
             .finish()
-            .iter()
+            .into_iter()
             .map(|w| {
+                let w = w.scaled(scale);
                 serde_json::json!({
                     "window_s": w.window_s,
-                    "peak_to_peak": w.peak_to_peak * scale,
-                    "rms": w.rms * scale,
+                    "peak_to_peak": w.peak_to_peak,
+                    "peak_to_peak_bounds": w.peak_to_peak_bounds,
+                    "rms": w.rms,
+                    "rms_bounds": w.rms_bounds,
                     "clamped_to_record": w.clamped,
                 })
             })

@@ -131,16 +131,6 @@ impl<'a> From<&'a dyn Backend> for StageBackends<'a> {
     }
 }
 
-/// Upper bound of one jitter meter's memory, bytes: the ring of the longest window and
-/// the deques of every window (16 bytes an entry).
-fn meter_bytes(dt: f64, windows: &[f64]) -> u64 {
-    let w: Vec<u64> = windows
-        .iter()
-        .map(|&x| crate::jitter::window_samples(x, dt) as u64 + 1)
-        .collect();
-    8 * w.iter().max().copied().unwrap_or(1) + 32 * w.iter().sum::<u64>()
-}
-
 /// The backend the predictor stages need beside `truth` ([`StageBackends`]): `None` when the
 /// truth's own will do (f64), else the fast CPU backend in f64 with `threads` workers (the
 /// predictors are a few modes).
@@ -265,7 +255,8 @@ impl Study {
         let shapes = 8 * (n_in + p) * n;
         let buffers = 8 * ((chunk + 1) * n_in + chunk * p);
         let feedforward = 8 * 3 * axes * (3 * chunk + 8);
-        let meters = axes * meter_bytes(self.dt, &self.windows);
+        let meters = axes
+            * crate::jitter::JitterMeter::memory_bound_bytes(self.dt, &self.windows).unwrap_or(0);
         modes + shapes + buffers + feedforward + meters
     }
 
@@ -517,11 +508,7 @@ impl Study {
                     .map(|mt| {
                         mt.finish()
                             .into_iter()
-                            .map(|w| WindowJitter {
-                                peak_to_peak: w.peak_to_peak * ARCSEC_PER_RAD,
-                                rms: w.rms * ARCSEC_PER_RAD,
-                                ..w
-                            })
+                            .map(|w| w.scaled(ARCSEC_PER_RAD))
                             .collect()
                     })
                     .collect()
