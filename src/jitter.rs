@@ -76,8 +76,11 @@ pub const EXACT_RMS_MAX_SAMPLES: usize = 4096;
 /// [`EXACT_RMS_MAX_SAMPLES`] is built from: blocks of `B = ceil(w / NB)` samples.
 pub const RMS_BLOCKS: usize = 512;
 
-/// Bytes of one deque entry (index, value).
-const ENTRY_BYTES: usize = std::mem::size_of::<(u64, f64)>();
+/// One deque entry: (sample index, value).
+type Entry = (u64, f64);
+
+/// Bytes of one deque entry.
+const ENTRY_BYTES: usize = std::mem::size_of::<Entry>();
 
 /// Maximum that propagates NaN (`f64::max` would drop it).
 fn nan_max(acc: f64, v: f64) -> f64 {
@@ -114,7 +117,7 @@ fn push_decreasing(q: &mut VecDeque<(u64, f64)>, i: u64, x: f64, max_len: usize)
 /// removes at least about a sixth of the entries: O(len) work per `len / 6`
 /// pushes, O(1) amortised. Small gaps first keeps the bracket tight where the
 /// staircase is dense (a slow drift) and exact where values are far apart.
-fn compress(q: &mut VecDeque<(u64, f64)>, pick: fn((u64, f64), (u64, f64)) -> (u64, f64)) {
+fn compress(q: &mut VecDeque<Entry>, pick: fn(Entry, Entry) -> Entry) {
     let s = q.make_contiguous();
     // Entries 0..n may be paired; s[n] is the back.
     let n = s.len().saturating_sub(1);
@@ -150,14 +153,14 @@ fn compress(q: &mut VecDeque<(u64, f64)>, pick: fn((u64, f64), (u64, f64)) -> (u
 /// increase, and it expires no earlier than `j2` did. With the cover, the front
 /// (the largest value, all entries being in the window after expiry) is `>=`
 /// every sample of the window: an upper bound on the window maximum.
-fn merge_up(a: (u64, f64), b: (u64, f64)) -> (u64, f64) {
+fn merge_up(a: Entry, b: Entry) -> Entry {
     (b.0, a.1)
 }
 
 /// Lower compression: drops the older entry of the pair. Every entry left is a
 /// real sample of the record, so once the expired ones are gone the front is a
 /// sample of the window: a lower bound on the window maximum.
-fn drop_older(_a: (u64, f64), b: (u64, f64)) -> (u64, f64) {
+fn drop_older(_a: Entry, b: Entry) -> Entry {
     b
 }
 
