@@ -19,9 +19,9 @@ use std::time::Instant;
 use mmcsim::backend::mixed::{MixedBackend, Split};
 use mmcsim::backend::CpuBackend;
 use mmcsim::backend::{Backend, Precision};
-use mmcsim::validate::{compare, shorten};
 use mmcsim::mmc::pipeline::from_scenario;
 use mmcsim::scenario::Scenario;
+use mmcsim::validate::{compare, shorten};
 
 /// Upper frequency of the "slow" flexible group, Hz: takes in the 0.2 Hz array modes.
 const SLOW_HZ: f64 = 0.3;

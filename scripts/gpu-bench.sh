@@ -47,6 +47,7 @@ cat > "$STUDY_DIR/study.toml" <<TOML
 name = "GPU bench: MODIS-T truth knowledge error, 4096 cases, 30 s"
 scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
 duration = 30.0
+windows = [1.0, 9.0]
 [study.monte_carlo]
 n = ${GPU_BENCH_STUDY_CASES:-4096}
 seed = 1

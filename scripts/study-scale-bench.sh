@@ -24,6 +24,7 @@ cat > "$3" <<TOML
 name = "scale: MODIS-T truth Monte Carlo, $1 cases, $2 s"
 scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
 duration = $2
+windows = [1.0, 9.0]
 [study.monte_carlo]
 n = $1
 seed = 7

@@ -16,14 +16,14 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mmcsim::backend::ReferenceBackend;
 use mmcsim::backend::select::{select_backend, BackendKind};
 use mmcsim::backend::CpuBackend;
+use mmcsim::backend::ReferenceBackend;
 use mmcsim::backend::{Backend, Precision};
-use mmcsim::validate::{shorten, validate_study, Comparison, Tolerances};
 use mmcsim::mmc::pipeline::{from_scenario, CaseSpec, Study};
 use mmcsim::model::selection::ModeSelection;
 use mmcsim::scenario::Scenario;
+use mmcsim::validate::{shorten, validate_study, Comparison, Tolerances};
 
 /// The reduced truth model: the free modes and the lowest flexible ones (modes 18-32: the
 /// 0.2 Hz array modes, the predictor's mode 22, up to about 1 Hz), whose f32 state
@@ -78,7 +78,13 @@ fn reduce(study: &mut Study, case: &mut CaseSpec, selection: &str) {
 
 /// The comparison of `backend` with the CPU reference on `study`'s own case.
 fn compare(label: &str, study: &Study, case: &CaseSpec, backend: &dyn Backend) -> Comparison {
-    let v = validate_study(study, &[case.clone()], &ReferenceBackend::new(), backend).unwrap();
+    let v = validate_study(
+        study,
+        std::slice::from_ref(case),
+        &ReferenceBackend::new(),
+        backend,
+    )
+    .unwrap();
     let c = v.comparison;
     eprintln!(
         "{label}: {} modes, {} steps, {} ({}): LOS history {:.2e}, jitter {:.2e} ({:.1} s)",

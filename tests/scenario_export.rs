@@ -286,7 +286,7 @@ predictor_frequency_errors = [{ modes = "22", factor = 1.05 }]"#,
 
     // ACS matrices, bit for bit.
     let acs = out.join("acs.npz");
-    let dd = &study.acs.discrete;
+    let dd = &study.acs.as_ref().unwrap().discrete;
     for (name, m) in [
         ("Ad", &dd.ad),
         ("Bd", &dd.bd),
@@ -386,7 +386,7 @@ fn exported_acs_reproduces_the_pipeline_controller() {
     );
     let n = ad.shape[0];
     let (study, _) = from_scenario(&Scenario::read(&sc).unwrap(), &sc).unwrap();
-    let mut bank = AcsBank::new(&study.acs.discrete, 1);
+    let mut bank = AcsBank::new(&study.acs.as_ref().unwrap().discrete, 1);
     let mut x = vec![0.0; n];
     let mut worst = 0.0f64;
     let mut scale = 0.0f64;

@@ -131,7 +131,7 @@ fn run_jitter(json: &serde_json::Value, w: f64) -> f64 {
 }
 
 #[test]
-#[ignore = "needs [acs] enabled = false (lead's pipeline branch)"]
+
 fn the_documented_run_and_study_work_on_the_wing() {
     let dir = workspace();
     for args in commands(&doc()) {

@@ -186,7 +186,7 @@ impl Context<'_> {
         let one_based = |v: &[usize]| v.iter().map(|m| m + 1).collect::<Vec<_>>();
         let axes: Vec<serde_json::Value> = (0..st.n_axes())
             .map(|a| {
-                let j = st.mirror_inertia[a];
+                let j = st.mirror_inertia.get(a).copied().unwrap_or(f64::NAN);
                 json!({
                     "los": self.output_name(rows.los[a]),
                     "base": self.output_name(rows.base[a]),

@@ -631,8 +631,8 @@ fn run_pending(
     mut finished: u64,
     total: u64,
 ) -> Result<()> {
-    let progress = (opts.progress.is_some() && finished < total)
-        .then(|| opts.progress.start(total, "cases"));
+    let progress =
+        (opts.progress.is_some() && finished < total).then(|| opts.progress.start(total, "cases"));
     if let Some(p) = &progress {
         p.set(finished);
     }

@@ -29,13 +29,22 @@ pub fn from_scenario(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
     let truth = &loaded.model;
     let rows = Rows::resolve(truth, &sc.bindings, needs, &place)?;
     let compensated = needs.compensation != Compensation::None;
-    let mirror_inertia = if compensated {
-        mirror_inertias(&loaded, sc, &place)?
-    } else {
-        Vec::new()
+    // Needed by a compensated scenario; otherwise taken where the model has them (the
+    // export and the histories describe them), else left empty.
+    let optional = |r: Result<Vec<f64>>| {
+        if compensated {
+            r
+        } else {
+            Ok(r.unwrap_or_default())
+        }
     };
-    let gimbal_mode = if compensated {
-        gimbal_modes(truth, &rows, sc, &place)?
+    let mirror_inertia = optional(mirror_inertias(&loaded, sc, &place))?;
+    let gimbal_mode = if compensated || rows.gimbal_angle.len() == rows.n_axes() {
+        match gimbal_modes(truth, &rows, sc, &place) {
+            Ok(g) => g,
+            Err(e) if compensated => return Err(e),
+            Err(_) => Vec::new(),
+        }
     } else {
         Vec::new()
     };

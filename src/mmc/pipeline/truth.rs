@@ -313,9 +313,9 @@ impl Feedback {
         axes: usize,
     ) {
         if step0.is_multiple_of(self.steps[c]) {
-            for a in 0..axes {
+            for (a, &acc) in acc.iter().enumerate().take(axes) {
                 self.cmd[c * axes + a] =
-                    -study.mirror_inertia[a] * case.assumed_inertia_factor * acc[a];
+                    -study.mirror_inertia[a] * case.assumed_inertia_factor * acc;
             }
         }
         for a in 0..axes {
