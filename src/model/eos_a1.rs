@@ -659,24 +659,20 @@ pub fn mass_properties(p: &EosA1Params) -> MassProperties {
     }
 }
 
-/// splitmix64 (Steele, Lea, Flood 2014; Vigna's reference constants): a tiny,
-/// well-mixed generator, written inline so the model needs no dependency and is
-/// bit-for-bit reproducible on every platform.
+/// The model's random numbers: the crate's one SplitMix64 stream
+/// ([`crate::study::sampling::Stream`], Steele, Lea, Flood 2014), seeded with the raw state,
+/// so the model is bit-for-bit reproducible on every platform.
 #[derive(Debug, Clone)]
-struct SplitMix64(u64);
+struct ModelRng(crate::study::sampling::Stream);
 
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+impl ModelRng {
+    fn new(seed: u64) -> Self {
+        ModelRng(crate::study::sampling::Stream::from_state(seed))
     }
 
     /// Uniform in `[0, 1)` with 53 random bits (exact conversion).
     fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+        (self.0.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
     /// Uniform in `[-1, 1)`.
@@ -733,7 +729,7 @@ fn hf_shape(k: &HfKeyMode, ceres_roll: f64, ceres_yaw: f64) -> Shape {
 /// `f^2` grows linearly with the index (mode count `~ f^2`), each interior point moved
 /// by up to a quarter step in `f^2`: strictly increasing (gaps >= half a step), and
 /// only `sqrt` (correctly rounded) is used, so the result is the same on every platform.
-fn fill_segment(f: &mut [f64], i0: usize, i1: usize, rng: &mut SplitMix64) {
+fn fill_segment(f: &mut [f64], i0: usize, i1: usize, rng: &mut ModelRng) {
     let (a, b) = (f[i0] * f[i0], f[i1] * f[i1]);
     let step = (b - a) / (i1 - i0) as f64;
     for (k, fi) in f[i0 + 1..i1].iter_mut().enumerate() {
@@ -862,7 +858,7 @@ fn check_params(p: &EosA1Params) -> Result<()> {
 /// The frequencies (Hz) and spacecraft-mode shapes of every mode (gimbal and rigid
 /// modes have zero shapes here; they are written separately).
 fn frequencies_and_shapes(p: &EosA1Params) -> (Vec<f64>, Vec<Shape>) {
-    let mut rng = SplitMix64(p.background_seed);
+    let mut rng = ModelRng::new(p.background_seed);
     let mut f = vec![0.0; N_MODES];
     let idx = |mode: usize| mode - 1;
     for (k, m) in APPENDAGE_MODES.iter().enumerate() {
@@ -1213,10 +1209,10 @@ mod tests {
     #[test]
     fn splitmix64_matches_the_reference_sequence() {
         // First outputs of Vigna's splitmix64.c from state 0 (independent published values).
-        let mut r = SplitMix64(0);
-        assert_eq!(r.next_u64(), 0xE220_A839_7B1D_CDAF);
-        assert_eq!(r.next_u64(), 0x6E78_9E6A_A1B9_65F4);
-        assert_eq!(r.next_u64(), 0x06C4_5D18_8009_454F);
+        let mut r = ModelRng::new(0);
+        assert_eq!(r.0.next_u64(), 0xE220_A839_7B1D_CDAF);
+        assert_eq!(r.0.next_u64(), 0x6E78_9E6A_A1B9_65F4);
+        assert_eq!(r.0.next_u64(), 0x06C4_5D18_8009_454F);
     }
 
     #[test]
