@@ -2,16 +2,16 @@
 //! at its sample rate in both models, for a batch of cases at once, streamed one control
 //! chunk at a time.
 //!
-//! 1. **Predictor** ([`predictor`]): the selected modes of the truth model with the gimbals
+//! 1. **Predictor** (`predictor.rs`): the selected modes of the truth model with the gimbals
 //!    locked (gimbal modes removed), optional frequency and damping errors, the ACS, and the
 //!    disturbances; it gives the predicted base angular acceleration `a_pred` of each
 //!    compensated axis. Cases that share a predictor mode set are one batch.
-//! 2. **Command** ([`feedforward`]): `tau_cmd = -J_assumed * a_pred` per axis, sampled so that
+//! 2. **Command** (`feedforward.rs`): `tau_cmd = -J_assumed * a_pred` per axis, sampled so that
 //!    the straight lines between samples deliver each step's exact impulse
 //!    ([`super::command`]; the `tau_cmd` history holds these corrected samples).
-//! 3. **Lag** ([`feedforward`]): `Ta' = a (Tr - Ta)` ([`super::lag::LagFilter`]), or none; its
+//! 3. **Lag** (`feedforward.rs`): `Ta' = a (Tr - Ta)` ([`super::lag::LagFilter`]), or none; its
 //!    samples corrected the same way from the lag's exact step integrals.
-//! 4. **Truth** ([`truth`]): every mode, the disturbances, the ACS, and the applied torque at
+//! 4. **Truth** (`truth.rs`): every mode, the disturbances, the ACS, and the applied torque at
 //!    the gimbal DOFs: the gimbal mode turns the mirror relative to its base (`J r'' = tau`)
 //!    and the reaction `-tau` on the mount disturbs the platform. LOS = base + r. Every truth
 //!    case of a call is one batch, so a sweep costs one pass over the record.
@@ -30,7 +30,7 @@
 //! states, a few chunks of feed-forward samples and its jitter meters.
 //!
 //! The arithmetic is that of the whole-record computation, in the same order, so the results
-//! are bit-identical to it (tests in [`feedforward`], `mmc::command`, `mmc::lag`).
+//! are bit-identical to it (tests in `feedforward.rs`, `mmc::command`, `mmc::lag`).
 
 mod build;
 mod feedforward;
