@@ -10,6 +10,7 @@
 #   3. `mmcsim bench --backend gpu` at 256, 1,024, 4,096, 16,384 and 65,536 cases x 655 modes,
 #      f32 and f64;
 #   4. a 4,096-case Monte Carlo study (MODIS-T truth knowledge error, 30 s record) on the GPU.
+# GPU_BENCH_CASES="8 16" and GPU_BENCH_STUDY_CASES=8 shrink it to a smoke test (lavapipe).
 # Writes OUT_DIR/gpu-bench.json (every figure) and OUT_DIR/gpu-bench.md (the table for
 # docs/benchmarks.md), and the raw outputs beside them. Needs python3 for the summary.
 set -uo pipefail
@@ -18,14 +19,18 @@ OUT=${2:-gpu-bench-out}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 mkdir -p "$OUT"
 log() { echo "[gpu-bench $(date +%H:%M:%S)] $*" >&2; }
+# The whole script stays within GPU_BENCH_BUDGET_S (default 450 s, under 8 minutes with the
+# summary): each step's limit is the smaller of its own and what is left.
+DEADLINE=$(( $(date +%s) + ${GPU_BENCH_BUDGET_S:-450} ))
+limit() { local left=$(( DEADLINE - $(date +%s) )); [ "$left" -lt 1 ] && left=1; [ "$1" -lt "$left" ] && echo "$1" || echo "$left"; }
 
 log "gpu info"
-timeout 60 "$BIN" gpu info > "$OUT/gpu-info.txt" 2>&1
+timeout "$(limit 60)" "$BIN" gpu info > "$OUT/gpu-info.txt" 2> "$OUT/gpu-info.err"
 cat "$OUT/gpu-info.txt" >&2
 
 for p in f32 f64; do
   log "validate $p"
-  timeout 120 "$BIN" validate "$ROOT/scenarios/eos-a1/modis_t.toml" --backend gpu --precision "$p" \
+  timeout "$(limit 150)" "$BIN" validate "$ROOT/scenarios/eos-a1/modis_t.toml" --backend gpu --precision "$p" \
     --duration 300 --cases 4 --json > "$OUT/validate-$p.json" 2> "$OUT/validate-$p.err"
   echo "rc=$?" >> "$OUT/validate-$p.err"
 done
@@ -35,7 +40,7 @@ for p in f32 f64; do
     log "bench $p $b cases"
     # Fewer steps for the largest batches keep each point to a few seconds.
     steps=2000; [ "$b" -ge 16384 ] && steps=500
-    timeout 90 "$BIN" bench --backend gpu --precision "$p" --cases "$b" --modes 655 --steps "$steps" --json \
+    timeout "$(limit 90)" "$BIN" bench --backend gpu --precision "$p" --cases "$b" --modes 655 --steps "$steps" --json \
       > "$OUT/bench-$p-$b.json" 2> "$OUT/bench-$p-$b.err"
     echo "rc=$?" >> "$OUT/bench-$p-$b.err"
   done
@@ -62,7 +67,7 @@ mean = 1.0
 sigma = 0.05
 TOML
 start=$(date +%s.%N)
-timeout 240 "$BIN" study "$STUDY_DIR/study.toml" --out "$OUT/study" --backend gpu --precision f32 \
+timeout "$(limit 240)" "$BIN" study "$STUDY_DIR/study.toml" --out "$OUT/study" --backend gpu --precision f32 \
   > "$OUT/study.txt" 2> "$OUT/study.err"
 echo "rc=$?" >> "$OUT/study.err"
 end=$(date +%s.%N)
@@ -91,7 +96,8 @@ for p in ("f32", "f64"):
             err = open(os.path.join(out, f"bench-{p}-{b}.err")).read().strip().splitlines()
             rows.append(f"| {p} | {b} | failed: {err[-2] if len(err) > 1 else e} | | |")
 t0, t1 = map(float, open(os.path.join(out, "study.time")).read().split())
-res["study"] = {"cases": 4096, "seconds": t1 - t0, "stderr": open(os.path.join(out, "study.err")).read()[-2000:]}
+n_study = int(os.environ.get("GPU_BENCH_STUDY_CASES", "4096"))
+res["study"] = {"cases": n_study, "seconds": t1 - t0, "stderr": open(os.path.join(out, "study.err")).read()[-2000:]}
 json.dump(res, open(os.path.join(out, "gpu-bench.json"), "w"), indent=1)
 with open(os.path.join(out, "gpu-bench.md"), "w") as f:
     dev = [l for l in res["gpu_info"].splitlines() if l.strip()][:2]
@@ -100,6 +106,6 @@ with open(os.path.join(out, "gpu-bench.md"), "w") as f:
     f.write("\n".join(rows) + "\n\n")
     for p, v in res["validate"].items():
         f.write(f"validate {p}: {json.dumps(v)[:400]}\n\n")
-    f.write(f"4,096-case study (f32, 30 s MODIS-T record): {res['study']['seconds']:.1f} s wall\n")
+    f.write(f"{n_study}-case study (f32, 30 s MODIS-T record): {res['study']['seconds']:.1f} s wall\n")
 print(open(os.path.join(out, "gpu-bench.md")).read())
 PY
