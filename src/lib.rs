@@ -10,13 +10,17 @@
 //!   ([`backend::CpuBackend`], `--backend cpu`) and wgpu/WGSL ([`backend::gpu::GpuBackend`]).
 //! * [`acs`]: the attitude control system (PIID law behind a structural filter, sampled).
 //! * [`disturbance`]: disturbance torque generators and their combinators.
-//! * [`jitter`]: sliding-window peak-to-peak jitter and windowed RMS, streaming.
-//! * [`sim`]: drivers that run a batch over an input record and stream outputs to sinks.
-//! * [`mmc`]: the Mirror Motion Compensation pipeline.
+//! * [`jitter`]: sliding-window peak-to-peak jitter and windowed RMS, streaming, in bounded memory.
+//! * [`sim`]: drivers that run a batch over an input record (or a chunk at a time) and stream
+//!   outputs to sinks.
+//! * [`mmc`]: the Mirror Motion Compensation pipeline ([`mmc::pipeline`]: predictor, command,
+//!   lag, truth and jitter stages streamed in lockstep), the report reproduction.
 //! * [`scenario`]: scenario files (one MMC study case, or the base of a sweep).
 //! * [`study`]: sweeps and Monte Carlo studies, seeded sampling, summaries.
 //! * [`io`]: model files, NASTRAN import, input CSVs, outputs.
 //! * [`fixtures`]: deterministic test and benchmark models (the `mmcsim bench` workload).
+//! * [`validate`]: the CPU reference against another backend on a scenario (`mmcsim validate`).
+//! * [`progress`]: the progress interface long computations report through.
 //! * [`error`]: the error type; [`cli`]: the command line (nothing else imports from it).
 
 pub mod acs;
