@@ -200,14 +200,7 @@ impl HistorySink for CsvHistory {
         writeln!(f, "{head}").map_err(|e| Error::io(&self.path, e))?;
         self.plots = channels
             .iter()
-            .map(|ch| CaseHistory {
-                every: 0,
-                t: Vec::new(),
-                channels: ch
-                    .iter()
-                    .map(|(n, u)| (n.clone(), u.clone(), Vec::new()))
-                    .collect(),
-            })
+            .map(|ch| CaseHistory::empty(0, ch))
             .collect();
         Ok(())
     }
@@ -225,10 +218,7 @@ impl HistorySink for CsvHistory {
         writeln!(f, "{line}").map_err(|e| Error::io(&self.path, e))?;
         if self.row.is_multiple_of(self.stride) {
             for (h, v) in self.plots.iter_mut().zip(values) {
-                h.t.push(t);
-                for (ch, &x) in h.channels.iter_mut().zip(v) {
-                    ch.2.push(x);
-                }
+                h.push(t, v);
             }
         }
         self.row += 1;

@@ -29,6 +29,28 @@ pub struct CaseHistory {
     pub channels: Vec<(String, String, Vec<f64>)>,
 }
 
+impl CaseHistory {
+    /// No rows yet, the channels `(name, unit)`, rows every `every` steps.
+    pub fn empty(every: usize, channels: &[(String, String)]) -> Self {
+        CaseHistory {
+            every,
+            t: Vec::new(),
+            channels: channels
+                .iter()
+                .map(|(n, u)| (n.clone(), u.clone(), Vec::new()))
+                .collect(),
+        }
+    }
+
+    /// Appends a row.
+    pub fn push(&mut self, t: f64, values: &[f64]) {
+        self.t.push(t);
+        for (ch, &x) in self.channels.iter_mut().zip(values) {
+            ch.2.push(x);
+        }
+    }
+}
+
 /// A [`HistorySink`] that keeps every row in memory, one [`CaseHistory`] per case (for short
 /// records, tests and `validate`).
 #[derive(Debug, Clone, Default)]
@@ -52,24 +74,14 @@ impl HistorySink for HistoryCollector {
     fn begin(&mut self, channels: &[Vec<(String, String)>]) -> Result<()> {
         self.cases = channels
             .iter()
-            .map(|ch| CaseHistory {
-                every: self.every,
-                t: Vec::new(),
-                channels: ch
-                    .iter()
-                    .map(|(n, u)| (n.clone(), u.clone(), Vec::new()))
-                    .collect(),
-            })
+            .map(|ch| CaseHistory::empty(self.every, ch))
             .collect();
         Ok(())
     }
 
     fn record(&mut self, t: f64, values: &[Vec<f64>]) -> Result<()> {
         for (h, v) in self.cases.iter_mut().zip(values) {
-            h.t.push(t);
-            for (ch, &x) in h.channels.iter_mut().zip(v) {
-                ch.2.push(x);
-            }
+            h.push(t, v);
         }
         Ok(())
     }

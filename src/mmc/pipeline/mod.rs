@@ -119,6 +119,24 @@ impl<'a> StageBackends<'a> {
     }
 }
 
+/// Hands a predictor sample (`[member][axis]`) to the feed-forward stages of its group's cases.
+fn feed(
+    members: &[usize],
+    sample: &predictor::PredictedSample,
+    ff: &mut [Option<FeedForward>],
+    axes: usize,
+) {
+    for (k, &c) in members.iter().enumerate() {
+        let f = ff[c]
+            .as_mut()
+            .expect("a predictor group holds MMC cases only");
+        f.push(
+            &sample.acc[k * axes..(k + 1) * axes],
+            &sample.vel[k * axes..(k + 1) * axes],
+        );
+    }
+}
+
 impl<'a, B: Backend> From<&'a B> for StageBackends<'a> {
     fn from(b: &'a B) -> Self {
         StageBackends::uniform(b)
@@ -344,18 +362,7 @@ impl Study {
         if case.compensation != Compensation::Mmc {
             return Ok(None);
         }
-        let modes: Vec<usize> = case
-            .predictor_modes
-            .iter()
-            .copied()
-            .filter(|m| !self.locked.contains(m))
-            .collect();
-        if modes.is_empty() {
-            return Err(Error::input(
-                "mmc.predictor_modes",
-                "selects only gimbal modes: the predictor has no modes",
-            ));
-        }
+        let modes = self.predictor_set(case)?;
         let mut model = self.truth.subset(&modes);
         for (k, &i) in modes.iter().enumerate() {
             (model.omega[k], model.zeta[k]) = self.predictor_mode(case, i);
@@ -559,13 +566,7 @@ impl Study {
             })
             .collect();
         for (stage, first) in predictors.iter() {
-            for (k, &c) in stage.members.iter().enumerate() {
-                let f = ff[c].as_mut().expect("an MMC case");
-                f.push(
-                    &first.acc[k * axes..(k + 1) * axes],
-                    &first.vel[k * axes..(k + 1) * axes],
-                );
-            }
+            feed(&stage.members, first, &mut ff, axes);
         }
         Ok(ff)
     }
@@ -588,13 +589,7 @@ impl Study {
             while stage.produced() <= need {
                 let members = stage.members.clone();
                 stage.advance(self, |sample| {
-                    for (k, &c) in members.iter().enumerate() {
-                        let f = ff[c].as_mut().expect("an MMC case");
-                        f.push(
-                            &sample.acc[k * axes..(k + 1) * axes],
-                            &sample.vel[k * axes..(k + 1) * axes],
-                        );
-                    }
+                    feed(&members, sample, ff, axes);
                     Ok(())
                 })?;
             }
