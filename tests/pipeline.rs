@@ -227,3 +227,29 @@ fn renamed_gyro_and_wheel_dofs_bind_through_bindings() {
     );
     assert!(study.rows.gyro.is_some());
 }
+
+/// `scenario export` describes a case with its ACS; a scenario without one is refused with one
+/// line naming the field, exit status 2, and nothing written.
+#[test]
+fn scenario_export_refuses_a_scenario_without_acs() {
+    let d = tempfile::tempdir().unwrap();
+    let model = flexible_only(d.path());
+    let sc = scenario_file(
+        d.path(),
+        &model,
+        "[acs]\nenabled = false\n\n[mmc]\ncompensation = \"none\"\n",
+    );
+    let out = d.path().join("export");
+    let r = std::process::Command::new(env!("CARGO_BIN_EXE_mmcsim"))
+        .args(["scenario", "export"])
+        .arg(&sc)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("acs.enabled"), "{err}");
+    assert!(!out.exists());
+}
