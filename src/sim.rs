@@ -109,6 +109,8 @@ pub struct Chunked {
     inbuf: Vec<f64>,
     outbuf: Vec<f64>,
     y: Vec<f64>,
+    /// Values of the latest chunk's outputs in `outbuf`.
+    last_len: usize,
 }
 
 impl Chunked {
@@ -128,6 +130,7 @@ impl Chunked {
             batch,
             total: total_steps,
             step0: 0,
+            last_len: 0,
         }
     }
 
@@ -144,6 +147,11 @@ impl Chunked {
     /// The batch's definition.
     pub fn spec(&self) -> &crate::backend::BatchSpec {
         self.batch.spec()
+    }
+
+    /// The outputs of the latest chunk, `[case][step][channel]` (empty before the first).
+    pub fn outputs(&self) -> &[f64] {
+        &self.outbuf[..self.last_len]
     }
 
     /// Heap bytes of the chunk buffers (the batch's own memory is the backend's).
@@ -176,6 +184,7 @@ impl Chunked {
             }
         }
         self.step0 += steps;
-        Ok((step0, &self.outbuf[..b * steps * p]))
+        self.last_len = b * steps * p;
+        Ok((step0, &self.outbuf[..self.last_len]))
     }
 }

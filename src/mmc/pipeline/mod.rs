@@ -495,12 +495,13 @@ impl Study {
                 }
             }
             debug_assert!(ff.iter().flatten().all(|f| f.applied.end() > step0 + k));
-            let (at, out) = truth.advance(self, cases, &ff)?;
+            let (at, _) = truth.advance(self, cases, &ff)?;
             debug_assert_eq!(at, step0);
-            let out = out.to_vec();
-            self.meter_chunk(&truth, &mut meters, step0, k, &out);
+            // Read in place (no copy of the chunk): the meters and the sink borrow the stage.
+            let out = truth.outputs();
+            self.meter_chunk(&truth, &mut meters, step0, k, out);
             if let Some((every, sink)) = history.as_mut() {
-                self.record_chunk(&truth, *every, *sink, cases, &ff, step0, k, &out)?;
+                self.record_chunk(&truth, *every, *sink, cases, &ff, step0, k, out)?;
             }
             for f in ff.iter_mut().flatten() {
                 f.drop_before(step0 + k);

@@ -181,6 +181,11 @@ impl TruthStage {
         self.chunked.step0()
     }
 
+    /// The outputs of the latest chunk, `[case][step][row]`.
+    pub fn outputs(&self) -> &[f64] {
+        self.chunked.outputs()
+    }
+
     /// Whether the record is done.
     pub fn done(&self) -> bool {
         self.chunked.done()
