@@ -165,12 +165,6 @@ pub fn header(plan: &Plan) -> Vec<String> {
     h
 }
 
-/// Host memory one case of `study` needs in a batch, bytes (an upper estimate): see
-/// [`Study::bytes_per_case`].
-pub fn bytes_per_case(study: &Study) -> u64 {
-    study.bytes_per_case()
-}
-
 /// Half of `MemAvailable` (Linux), else 4 GiB.
 fn default_memory() -> u64 {
     std::fs::read_to_string("/proc/meminfo")
@@ -194,7 +188,7 @@ pub const DEFAULT_BATCH_CAP: usize = 16_384;
 /// included) up to [`DEFAULT_BATCH_CAP`]. A requested batch that does not fit is an input
 /// error naming the largest that does.
 pub fn batch_size(plan: &Plan, opts: &RunOptions) -> Result<usize> {
-    let per = bytes_per_case(&plan.base).max(1);
+    let per = plan.base.bytes_per_case().max(1);
     let mem = opts.memory_bytes.unwrap_or_else(default_memory);
     // Each case may bring an uncompensated twin: two runs per case.
     let fit = (mem / (2 * per)) as usize;
