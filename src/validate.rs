@@ -59,8 +59,9 @@ impl Tolerances {
     /// round to 6e-8; the increment form keeps the slow modes' damping, and the sums over
     /// hundreds of modes and thousands of steps stay near 1e-5 of a signal's range: 1e-4 of
     /// the range, and 0.1 % of each jitter value, are the tolerances. They hold over
-    /// whole records because `--precision f32` keeps the free (omega = 0) modes, whose state
-    /// grows without bound, in f64 (`backend::mixed`; measured figures in docs/gpu.md).
+    /// whole records because `--precision f32` keeps the long-memory modes (the free ones, whose
+    /// state grows without bound, and the lightly damped slow ones) in f64 (`backend::mixed`;
+    /// measured figures in docs/gpu.md).
     pub fn for_precision(precision: Precision) -> Self {
         match precision {
             Precision::F64 => Tolerances {

@@ -38,9 +38,14 @@ fn scenario_path(name: &str) -> PathBuf {
 
 /// Scenario `name` over `duration` s (`None`: its full record, settling included).
 fn study(name: &str, duration: Option<f64>) -> (Study, CaseSpec) {
+    study_at(name, duration, None)
+}
+
+/// [`study`] with the step `dt` s (`None`: the scenario's).
+fn study_at(name: &str, duration: Option<f64>, dt: Option<f64>) -> (Study, CaseSpec) {
     let path = scenario_path(name);
     let mut sc = Scenario::read(&path).unwrap();
-    shorten(&mut sc, &path, duration, None).unwrap();
+    shorten(&mut sc, &path, duration, dt).unwrap();
     from_scenario(&sc, &path).unwrap()
 }
 
@@ -137,6 +142,37 @@ fn modis_t_reduced_model_full_record_cpu_f32() {
 #[test]
 fn amsu_reduced_model_full_record_with_settling_cpu_f32() {
     reduced_full_record_on_the_cpu("amsu");
+}
+
+/// The reproduction's NAVBASE feedback row (`reproduce --quick`: MODIS-T, 5 ms step, lag
+/// 10 Hz) on the reduced model over the full record. The feedback torque `-J a_sensor` comes
+/// from the truth's acceleration rows and the gimbal integrates it twice, so the f32 rounding
+/// of the lightly damped 0.2 Hz array modes (memory `1 / (zeta omega)` of 510-710 s) builds
+/// up in the long windows: with only the free modes in f64 the 1000 s window is 2.5e-3 off
+/// on the full model. The default split (memory of 300 s or more in f64) must pass; the
+/// free-modes-only split must not, or this record no longer shows the effect.
+#[test]
+fn navbase_feedback_reduced_model_full_record_cpu_f32() {
+    use mmcsim::backend::mixed::{MixedBackend, Split};
+    use mmcsim::scenario::Compensation;
+    let (mut study, mut case) = study_at("modis_t", None, Some(0.005));
+    reduce(&mut study, &mut case, REDUCED_SELECTION);
+    case.compensation = Compensation::NavbaseFeedback;
+    case.lag_rate = Some(10.0);
+    let (f32_cpu, _) = select_backend(BackendKind::Cpu, Precision::F32, None).unwrap();
+    let fixed = compare("navbase feedback", &study, &case, f32_cpu.as_ref());
+    let free_only = MixedBackend::new(
+        Box::new(CpuBackend::new(Precision::F32, None)),
+        Box::new(CpuBackend::new(Precision::F64, None)),
+        Split::free_modes(),
+    );
+    let free = compare("navbase feedback, free modes f64", &study, &case, &free_only);
+    assert!(passes(&fixed), "cpu f32 {}", summary(&fixed));
+    assert!(
+        !passes(&free),
+        "free modes alone in f64 pass too, so this record does not show the slow modes' share: {}",
+        summary(&free)
+    );
 }
 
 /// The full model over a shorter record, every scenario: `--backend cpu --precision f32`.

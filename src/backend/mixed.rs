@@ -23,10 +23,21 @@ pub enum Split {
     /// Every mode with `omega <= at_most` (rad/s) in some case of the batch. `0.0` selects
     /// the free modes, the default ([`Split::free_modes`]).
     OmegaAtMost(f64),
+    /// Every mode whose rounding memory `1 / (zeta omega)` is at least this many seconds in
+    /// some case of the batch: the free modes (`omega = 0` or `zeta = 0`, an infinite memory)
+    /// and the lightly damped slow ones. [`Split::f32_default`] is the default of
+    /// `--precision f32`.
+    MemoryAtLeast(f64),
     /// These modes (0-based), whatever their frequency: for measuring which modes' f32
     /// rounding matters. A mode number past the batch's mode count is an input error.
     Modes(Vec<usize>),
 }
+
+/// The rounding memory of [`Split::f32_default`], s: a flexible mode forgets its f32
+/// rounding within `1 / (zeta omega)`; past about five minutes that memory matters in closed
+/// loop (docs/gpu.md, "f32 over whole records": the NAVBASE feedback loop of the
+/// reproduction integrates the 0.2 Hz array modes' rounding through the gimbal).
+pub const F32_MEMORY_S: f64 = 300.0;
 
 impl Split {
     /// The free modes (`omega = 0`): what `--precision f32` runs in f64.
@@ -34,10 +45,26 @@ impl Split {
         Split::OmegaAtMost(0.0)
     }
 
+    /// What `--precision f32` runs in f64: the free modes and every mode whose rounding
+    /// memory is at least [`F32_MEMORY_S`].
+    pub fn f32_default() -> Self {
+        Split::MemoryAtLeast(F32_MEMORY_S)
+    }
+
     /// Whether each mode of `spec` runs in f64.
     fn select(&self, spec: &BatchSpec) -> Result<Vec<bool>> {
         let n = spec.n_modes;
         match self {
+            Split::MemoryAtLeast(memory_s) => {
+                let mut high = vec![false; n];
+                for (i, (&w, &z)) in spec.omega.iter().zip(&spec.zeta).enumerate() {
+                    // `z w <= 1 / memory` without dividing: true for w = 0 or z = 0.
+                    if z * w * memory_s <= 1.0 {
+                        high[i % n] = true;
+                    }
+                }
+                Ok(high)
+            }
             Split::OmegaAtMost(w_max) => {
                 let mut high = vec![false; n];
                 for (i, &w) in spec.omega.iter().enumerate() {
@@ -115,6 +142,9 @@ impl Backend for MixedBackend {
         let which = match &self.split {
             Split::OmegaAtMost(w) if *w == 0.0 => "free (omega = 0) modes".to_string(),
             Split::OmegaAtMost(w) => format!("modes with omega <= {w} rad/s"),
+            Split::MemoryAtLeast(t) => {
+                format!("free modes and modes with 1 / (zeta omega) >= {t} s")
+            }
             Split::Modes(m) => format!("{} chosen modes", m.len()),
         };
         BackendInfo {
@@ -314,6 +344,7 @@ mod tests {
         for split in [
             Split::free_modes(),
             Split::OmegaAtMost(1.5),
+            Split::MemoryAtLeast(60.0),
             Split::Modes(vec![6, 1]),
         ] {
             let mixed = MixedBackend::new(
@@ -432,6 +463,38 @@ mod tests {
             (y, batch.state().unwrap())
         };
         assert_eq!(run(true), run(false));
+    }
+
+    /// `MemoryAtLeast(t)` picks, by its definition written out with a division, the modes
+    /// whose `1 / (zeta omega)` is at least `t` s in some case (free modes: infinite memory).
+    #[test]
+    fn memory_split_picks_the_free_and_slow_lightly_damped_modes() {
+        let spec = spec();
+        let n = spec.n_modes;
+        for t in [1.0, 60.0, 100.0, 1e4] {
+            let want: Vec<usize> = (0..n)
+                .filter(|&i| {
+                    (0..spec.n_cases).any(|c| {
+                        let (w, z) = (spec.omega[c * n + i], spec.zeta[c * n + i]);
+                        w == 0.0 || 1.0 / (z * w) >= t
+                    })
+                })
+                .collect();
+            let mixed = MixedBackend::new(
+                Box::new(ReferenceBackend::new()),
+                Box::new(ReferenceBackend::new()),
+                Split::MemoryAtLeast(t),
+            );
+            assert_eq!(mixed.high_modes(&spec).unwrap(), want, "t = {t}");
+        }
+        // At 60 s: the free modes 0 and 2, mode 1 (1.3 rad/s, memory 70 s in case 0 only) and
+        // mode 5 (0.4 rad/s, 72-167 s).
+        let sixty = MixedBackend::new(
+            Box::new(ReferenceBackend::new()),
+            Box::new(ReferenceBackend::new()),
+            Split::MemoryAtLeast(60.0),
+        );
+        assert_eq!(sixty.high_modes(&spec).unwrap(), vec![0, 1, 2, 5]);
     }
 
     #[test]

@@ -72,30 +72,30 @@ pub(crate) fn auto_choice(
     ))
 }
 
-/// Environment variable that, set to `0`, turns the f32 backends' f64 free modes off (plain f32
+/// Environment variable that, set to `0`, turns the f32 backends' f64 modes off (plain f32
 /// throughout): for `mmcsim bench` comparisons and error studies only.
 pub const F32_MIXED_ENV: &str = "MMCSIM_F32_MIXED";
 
-/// Whether `--precision f32` runs the free modes in f64 (the default; see [`crate::backend::mixed`]).
+/// Whether `--precision f32` runs the long-memory modes in f64 (the default; see [`crate::backend::mixed`]).
 fn f32_mixed() -> bool {
     std::env::var(F32_MIXED_ENV).as_deref() != Ok("0")
 }
 
-/// An f32 backend `low` with its free (`omega = 0`) modes on `high` in f64, unless
-/// [`F32_MIXED_ENV`] turns that off. Their f32 state accumulates rounding over a record
-/// (docs/gpu.md, "f32 over whole records").
-fn free_modes_in_f64(
+/// An f32 backend `low` with its long-memory modes ([`Split::f32_default`]: the free modes and
+/// the lightly damped slow ones) on `high` in f64, unless [`F32_MIXED_ENV`] turns that off.
+/// Their f32 state accumulates rounding over a record (docs/gpu.md, "f32 over whole records").
+fn long_memory_modes_in_f64(
     low: Box<dyn Backend>,
     high: impl FnOnce() -> Box<dyn Backend>,
 ) -> Box<dyn Backend> {
     if f32_mixed() {
-        Box::new(MixedBackend::new(low, high(), Split::free_modes()))
+        Box::new(MixedBackend::new(low, high(), Split::f32_default()))
     } else {
         low
     }
 }
 
-/// The f32 GPU backend on adapter `i` of `list`, its free modes in f64 on the same adapter when
+/// The f32 GPU backend on adapter `i` of `list`, its long-memory modes in f64 on the same adapter when
 /// it has `SHADER_F64` (a handful of modes: cheap even at 1/32 of the f32 rate), else on the
 /// fast CPU backend, which advances them while the GPU runs the flexible modes.
 fn gpu_f32(list: &AdapterList, i: usize, threads: Option<usize>) -> Result<Box<dyn Backend>> {
@@ -110,7 +110,7 @@ fn gpu_f32(list: &AdapterList, i: usize, threads: Option<usize>) -> Result<Box<d
     };
     // Side by side: the f64 half runs while `low` waits for the device.
     Ok(Box::new(
-        MixedBackend::new(low, high, Split::free_modes()).side_by_side(true),
+        MixedBackend::new(low, high, Split::f32_default()).side_by_side(true),
     ))
 }
 
@@ -125,7 +125,7 @@ pub fn select_backend(
         let b: Box<dyn Backend> = Box::new(CpuBackend::new(precision, threads));
         let b = match precision {
             Precision::F32 => {
-                free_modes_in_f64(b, || Box::new(CpuBackend::new(Precision::F64, threads)))
+                long_memory_modes_in_f64(b, || Box::new(CpuBackend::new(Precision::F64, threads)))
             }
             Precision::F64 => b,
         };
@@ -213,7 +213,7 @@ mod tests {
     }
 
     #[test]
-    fn f32_on_the_cpu_runs_the_free_modes_in_f64() {
+    fn f32_on_the_cpu_runs_the_long_memory_modes_in_f64() {
         let (b, _) = select_backend(BackendKind::Cpu, Precision::F32, Some(1)).unwrap();
         let device = b.info().device;
         assert!(device.contains("free (omega = 0) modes in f64"), "{device}");
