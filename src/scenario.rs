@@ -199,7 +199,13 @@ impl Scenario {
     /// Reads a scenario file (parse and field-level checks; the model is checked by the pipeline).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let s: Scenario = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and checks the text of a scenario file, as if read from `path` (errors name it):
+    /// [`Scenario::read`] after the file is read.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let s: Scenario = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         s.validate(path)?;
         Ok(s)
     }

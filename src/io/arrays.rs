@@ -52,26 +52,119 @@ fn to_array<R: std::io::Read>(npy: npyz::NpyFile<R>, place: &str) -> Result<Arra
 
 /// Reads array `name` from an `.npz` archive, or `None` if the archive has no such array.
 pub fn read_npz_array(path: &Path, name: &str) -> Result<Option<Array>> {
-    let mut archive = npyz::npz::NpzArchive::open(path).map_err(|e| Error::io(path, e))?;
-    let place = format!("{}: array `{name}`", path.display());
-    let result = match archive.by_name(name) {
-        Ok(Some(npy)) => to_array(npy, &place).map(Some),
-        Ok(None) => Ok(None),
-        Err(e) => Err(Error::input(place, format!("cannot be read: {e}"))),
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    read_npz_from(
+        std::io::BufReader::new(file),
+        name,
+        &path.display().to_string(),
+    )
+    .map_err(|e| match e {
+        NpzError::Archive(e) => Error::io(path, e),
+        NpzError::Other(e) => e,
+    })
+}
+
+/// Reads array `name` from an `.npz` archive held in memory (`place` names it in errors),
+/// or `None` if the archive has no such array: [`read_npz_array`] without the file.
+pub fn read_npz_bytes(bytes: &[u8], name: &str, place: &str) -> Result<Option<Array>> {
+    read_npz_from(std::io::Cursor::new(bytes), name, place).map_err(|e| match e {
+        NpzError::Archive(e) => Error::input(place, format!("not a valid .npz archive: {e}")),
+        NpzError::Other(e) => e,
+    })
+}
+
+/// Why an archive could not be read: the archive itself (an I/O error when it is a file),
+/// or one of its arrays.
+enum NpzError {
+    Archive(std::io::Error),
+    Other(Error),
+}
+
+fn read_npz_from<R: std::io::Read + std::io::Seek>(
+    reader: R,
+    name: &str,
+    archive_place: &str,
+) -> std::result::Result<Option<Array>, NpzError> {
+    let mut archive = npyz::npz::NpzArchive::new(reader).map_err(NpzError::Archive)?;
+    let place = format!("{archive_place}: array `{name}`");
+    let unreadable = |e: &dyn std::fmt::Display| {
+        NpzError::Other(Error::input(&place, format!("cannot be read: {e}")))
     };
-    result
+    // The member's bytes are read first so that its header can be checked before npyz
+    // interprets it (see `check_npy_header`).
+    let entry = npyz::npz::file_name_from_array_name(name);
+    let mut member = match archive.zip_archive().by_name(&entry) {
+        Ok(m) => m,
+        Err(npyz::zip::result::ZipError::FileNotFound) => return Ok(None),
+        Err(e) => return Err(unreadable(&e)),
+    };
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut member, &mut bytes).map_err(|e| unreadable(&e))?;
+    check_npy_header(&bytes, &place).map_err(NpzError::Other)?;
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| unreadable(&e))?;
+    to_array(npy, &place).map(Some).map_err(NpzError::Other)
 }
 
 /// Reads a standalone `.npy` file.
 pub fn read_npy(path: &Path) -> Result<Array> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| {
-        Error::input(
-            path.display().to_string(),
-            format!("not a valid .npy file: {e}"),
-        )
-    })?;
-    to_array(npy, &path.display().to_string())
+    read_npy_bytes(&bytes, &path.display().to_string())
+}
+
+/// Reads a `.npy` file held in memory; `place` names it in errors.
+pub fn read_npy_bytes(bytes: &[u8], place: &str) -> Result<Array> {
+    check_npy_header(bytes, place)?;
+    let npy = npyz::NpyFile::new(bytes)
+        .map_err(|e| Error::input(place, format!("not a valid .npy file: {e}")))?;
+    to_array(npy, place)
+}
+
+/// Refuses a `.npy` header whose shape claims more elements than the bytes after it could
+/// hold (at least one byte each), before npyz multiplies the dimensions (which overflows
+/// for a shape such as `(2**40, 2**40)`) or anything is allocated for them. A header this
+/// cannot find its way through is left to npyz, which refuses it.
+fn check_npy_header(bytes: &[u8], place: &str) -> Result<()> {
+    let Some(rest) = bytes.strip_prefix(b"\x93NUMPY") else {
+        return Ok(());
+    };
+    let (len, start): (usize, usize) = match rest.first() {
+        Some(1) if rest.len() >= 4 => (u16::from_le_bytes([rest[2], rest[3]]) as usize, 10),
+        Some(2 | 3) if rest.len() >= 6 => (
+            u32::from_le_bytes([rest[2], rest[3], rest[4], rest[5]]) as usize,
+            12,
+        ),
+        _ => return Ok(()),
+    };
+    let Some(header) = bytes.get(start..start.saturating_add(len)) else {
+        return Ok(());
+    };
+    let header = String::from_utf8_lossy(header);
+    let Some(shape) = header
+        .split_once("'shape'")
+        .and_then(|(_, s)| s.split_once('('))
+        .and_then(|(_, s)| s.split_once(')'))
+        .map(|(s, _)| s)
+    else {
+        return Ok(());
+    };
+    let mut count: u64 = 1;
+    for dim in shape.split(',').map(str::trim).filter(|d| !d.is_empty()) {
+        let Ok(d) = dim.parse::<u64>() else {
+            return Ok(());
+        };
+        count = count.saturating_mul(d);
+    }
+    let data_bytes = (bytes.len() - (start + len)) as u64;
+    if count > data_bytes {
+        return Err(Error::input(
+            place,
+            format!(
+                "not a valid .npy file: its header's shape ({shape}) claims {count} elements, \
+                 more than its {data_bytes} bytes of data hold"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Writes named float64 arrays (shape, row-major data) into a new `.npz` archive at `path`.

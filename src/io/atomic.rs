@@ -35,12 +35,19 @@ impl AtomicFile {
         self.writer.as_mut().expect("AtomicFile used after commit")
     }
 
-    /// Flushes and renames into place.
+    /// Flushes and renames into place; on failure (a full disk shows here, when the buffer is
+    /// flushed) the temporary is removed.
     pub fn commit(mut self) -> Result<()> {
         let mut w = self.writer.take().expect("AtomicFile committed twice");
-        w.flush().map_err(|e| Error::io(&self.tmp, e))?;
+        let flushed = w.flush();
         drop(w);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        let result = flushed.map_err(|e| Error::io(&self.tmp, e)).and_then(|()| {
+            std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        });
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        result
     }
 }
 

@@ -21,11 +21,17 @@ pub struct InputTable {
 impl InputTable {
     /// Reads and validates `path` against the model's input DOFs.
     pub fn read(path: &Path, model: &ModalModel) -> Result<Self> {
-        let place = path.display().to_string();
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(file, &path.display().to_string(), model)
+    }
+
+    /// Reads and validates CSV text from `reader` (`place` names it in errors) against the
+    /// model's input DOFs: [`InputTable::read`] after the file is opened.
+    pub fn parse<R: std::io::Read>(reader: R, place: &str, model: &ModalModel) -> Result<Self> {
+        let place = place.to_string();
         let mut rdr = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
-            .from_reader(file);
+            .from_reader(reader);
         let headers = rdr
             .headers()
             .map_err(|e| Error::input(&place, format!("cannot read the header line: {e}")))?

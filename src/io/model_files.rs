@@ -82,7 +82,15 @@ pub fn manifest_path(model: &Path) -> PathBuf {
 pub fn load_model(model: &Path) -> Result<LoadedModel> {
     let path = manifest_path(model);
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let manifest: Manifest = toml::from_str(&text).map_err(|e| toml_error(&path, &text, &e))?;
+    load_model_text(&text, &path)
+}
+
+/// Loads and validates a model from the text of its manifest, as if read from `path`
+/// (errors name `path`; the arrays are read relative to it): [`load_model`] after the
+/// manifest is read.
+pub fn load_model_text(text: &str, path: &Path) -> Result<LoadedModel> {
+    let path = path.to_path_buf();
+    let manifest: Manifest = toml::from_str(text).map_err(|e| toml_error(&path, text, &e))?;
     let place = path.display().to_string();
     let scale = match manifest.frequency_unit.to_ascii_lowercase().as_str() {
         "hz" => 2.0 * std::f64::consts::PI,

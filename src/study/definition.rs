@@ -1156,7 +1156,13 @@ impl Plan {
     /// and its hash.
     pub fn load(path: &Path) -> Result<Plan> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let file: StudyFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Resolves the text of a study file as if read from `path` (errors name it; the base
+    /// scenario and model are found relative to it): [`Plan::load`] after the file is read.
+    pub fn parse(text: &str, path: &Path) -> Result<Plan> {
+        let file: StudyFile = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         let place = path.display().to_string();
         let (scenario, scenario_path) = base_scenario(&file, path, &place)?;
         let s = &file.study;

@@ -286,8 +286,13 @@ pub fn detect_format(text: &str) -> Option<SourceFormat> {
 
 fn read_results(path: &Path) -> Result<ModalResults> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse_results(&bytes, path)
+}
+
+/// The results of an F06 or punch file's bytes; `path` names it in errors.
+fn parse_results(bytes: &[u8], path: &Path) -> Result<ModalResults> {
     // Listings sometimes carry Latin-1 bytes (copyright signs); they matter nowhere.
-    let text = String::from_utf8_lossy(&bytes).into_owned();
+    let text = String::from_utf8_lossy(bytes).into_owned();
     if text.trim().is_empty() {
         return Err(Error::input(
             format!("{}:1", path.display()),
@@ -392,6 +397,32 @@ pub fn import(
     check_options(options)?;
     let res = read_results(results)?;
     let bindings = DofsFile::load(dofs)?;
+    import_results(res, results, &bindings, damping, options)
+}
+
+/// [`import`] of a results file held in memory (`results` names it in errors) with DOF
+/// bindings already read: what the fuzz targets call. A companion F06 named in `options`
+/// is still read from its file.
+pub fn import_bytes(
+    bytes: &[u8],
+    results: &Path,
+    bindings: &DofsFile,
+    damping: &DampingSpec,
+    options: &ImportOptions,
+) -> Result<Imported> {
+    check_options(options)?;
+    let res = parse_results(bytes, results)?;
+    import_results(res, results, bindings, damping, options)
+}
+
+/// [`import`] once the results and the bindings are read.
+fn import_results(
+    res: ModalResults,
+    results: &Path,
+    bindings: &DofsFile,
+    damping: &DampingSpec,
+    options: &ImportOptions,
+) -> Result<Imported> {
     let at = |line: usize| format!("{}:{line}", results.display());
     let rigid_lambda = (TWO_PI * options.rigid_tolerance_hz).powi(2);
     let mut warnings: Vec<String> = Vec::new();
@@ -433,7 +464,7 @@ pub fn import(
         inv_sqrt_mass: &inv_sqrt_mass,
         all_points: &all_points,
     };
-    let mut bound = bind_dofs(&bindings, &res, &modes, reference, results)?;
+    let mut bound = bind_dofs(bindings, &res, &modes, reference, results)?;
     bound.coord.extend(file_coordinate_notes(&res, reference));
 
     let mode_numbers: Vec<u32> = rows.iter().map(|r| r.mode).collect();
@@ -441,7 +472,7 @@ pub fn import(
     let n = rows.len();
     let matrix = |r: &[Vec<f64>]| DMatrix::from_fn(r.len(), n, |i, j| r[i][j]);
     let model = ModalModel {
-        name: model_name(options, &bindings, &res, results),
+        name: model_name(options, bindings, &res, results),
         omega: freq.omega.clone(),
         zeta,
         inputs: bound.inputs,
@@ -473,8 +504,8 @@ pub fn import(
     };
     let metadata = provenance(
         &report,
-        &bindings,
-        dofs,
+        bindings,
+        &bindings.path,
         mass_source.as_deref(),
         &mode_numbers,
     );
