@@ -2,7 +2,8 @@
 //!
 //! Every error a user can cause (a bad file, a bad field, a bad option) is an
 //! [`Error::Input`] or an [`Error::Io`]: the CLI prints it on one line and exits
-//! with status 2. Everything else is a failure of the machine (a lost GPU
+//! with status 2. A run stopped by SIGINT or SIGTERM is an [`Error::Interrupted`]
+//! (status 130 or 143). Everything else is a failure of the machine (a lost GPU
 //! device, for example) and exits with status 1.
 
 use std::path::{Path, PathBuf};
@@ -39,6 +40,12 @@ pub enum Error {
     /// A numerical failure that is not the user's input (should not happen; reported, not panicked).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The run was asked to stop by a signal ([`crate::cancel`]): the work in flight was dropped.
+    #[error("interrupted by {}: the work in flight was dropped", crate::cancel::signal_name(*signal))]
+    Interrupted {
+        /// The signal's number (2 = SIGINT, 15 = SIGTERM).
+        signal: i32,
+    },
 }
 
 impl Error {
@@ -63,11 +70,14 @@ impl Error {
         }
     }
 
-    /// The process exit status this error maps to: 2 for anything the user can fix, 1 otherwise.
+    /// The process exit status this error maps to: 2 for anything the user can fix,
+    /// 128 + the signal's number for an interrupted run (130 for SIGINT, 143 for SIGTERM, as
+    /// a shell reports a process the signal killed), 1 otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } | Error::Io { .. } | Error::GpuUnavailable(_) => 2,
             Error::Gpu(_) | Error::Numerical(_) => 1,
+            Error::Interrupted { signal } => 128 + signal,
         }
     }
 }

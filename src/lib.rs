@@ -21,10 +21,12 @@
 //! * [`fixtures`]: deterministic test and benchmark models (the `mmcsim bench` workload).
 //! * [`validate`]: the CPU reference against another backend on a scenario (`mmcsim validate`).
 //! * [`progress`]: the progress interface long computations report through.
+//! * [`cancel`]: the stop flag a SIGINT/SIGTERM raises and the long loops check.
 //! * [`error`]: the error type; [`cli`]: the command line (nothing else imports from it).
 
 pub mod acs;
 pub mod backend;
+pub mod cancel;
 pub mod cli;
 pub mod discretize;
 pub mod disturbance;

@@ -9,6 +9,7 @@ pub mod progress;
 pub mod reproduce;
 pub mod run;
 pub mod scenario_cmd;
+pub mod signals;
 mod simulate;
 pub mod study_cmd;
 pub mod validate;

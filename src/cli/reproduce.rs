@@ -28,10 +28,21 @@ pub struct ReproduceArgs {
 
 /// `mmcsim reproduce`.
 pub fn run(a: &ReproduceArgs) -> Result<()> {
+    // First: a signal from here on stops the run at its next check (src/cli/signals.rs).
+    super::signals::install()?;
     let backends = a.backend.open_stages()?;
     let t0 = std::time::Instant::now();
     let Reproduction { records, batches } =
-        reproduce(&a.scenarios, backends.stages(), &Options { quick: a.quick })?;
+        reproduce(&a.scenarios, backends.stages(), &Options { quick: a.quick }).inspect_err(
+            |e| {
+                if matches!(e, Error::Interrupted { .. }) {
+                    eprintln!(
+                        "reproduce: stopped; nothing was written to {}. Run the command again to start over.",
+                        a.out.display()
+                    );
+                }
+            },
+        )?;
     for b in &batches {
         eprintln!("  {} cases of `{}` in {:.1} s", b.cases, b.study, b.seconds);
     }

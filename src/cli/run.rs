@@ -86,6 +86,8 @@ pub struct RunArgs {
 }
 
 pub fn run(a: &RunArgs) -> Result<()> {
+    // First: a signal from here on stops the run at its next check (src/cli/signals.rs).
+    super::signals::install()?;
     if a.history_every == 0 {
         return Err(Error::input("--history-every", "must be at least 1"));
     }
@@ -101,12 +103,21 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let rows = (study.steps - study.settle_steps) / a.history_every + 1;
     let mut sink = CsvHistory::create(&a.out.join("histories.csv"), rows)?;
     let bar = crate::cli::progress::Bar::new(study.steps as u64, "steps");
-    let jitter = study.run_streaming(
-        backends.stages(),
-        &cases,
-        Some((a.history_every, &mut sink as &mut dyn HistorySink)),
-        &mut |done| bar.set(done as u64),
-    )?;
+    let jitter = study
+        .run_streaming(
+            backends.stages(),
+            &cases,
+            Some((a.history_every, &mut sink as &mut dyn HistorySink)),
+            &mut |done| bar.set(done as u64),
+        )
+        .inspect_err(|e| {
+            if matches!(e, Error::Interrupted { .. }) {
+                eprintln!(
+                    "run: stopped; nothing was written to {} (its temporary is removed). Run the command again to start over.",
+                    a.out.display()
+                );
+            }
+        })?;
     bar.finish();
     let plots = sink.commit()?;
     let outcomes: Vec<CaseOutcome> = jitter

@@ -56,6 +56,8 @@ fn requirements(texts: &[String]) -> Result<Vec<Requirement>> {
 
 /// `mmcsim study`.
 pub fn study(a: &StudyArgs) -> Result<()> {
+    // First: a signal from here on stops the run at its next check (src/cli/signals.rs).
+    super::signals::install()?;
     if a.batch == Some(0) {
         return Err(Error::input("--batch", "must be at least 1"));
     }
@@ -97,7 +99,11 @@ pub fn study(a: &StudyArgs) -> Result<()> {
         range.end,
         &plan.hash[..16]
     );
-    let r = run_study(&plan, backends.stages(), &opts)?;
+    let r = run_study(&plan, backends.stages(), &opts).inspect_err(|e| {
+        if matches!(e, Error::Interrupted { .. }) {
+            eprintln!("{}", resume_hint(a));
+        }
+    })?;
     let summary = std::fs::read_to_string(a.out.join("summary.txt"))
         .map_err(|e| Error::io(&a.out.join("summary.txt"), e))?;
     print!("{summary}");
@@ -111,6 +117,23 @@ pub fn study(a: &StudyArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+/// What an interrupted `mmcsim study` prints before its error line: what was kept and the
+/// command that continues the run.
+fn resume_hint(a: &StudyArgs) -> String {
+    let mut cmd = format!(
+        "mmcsim study {} --out {} --resume",
+        a.study.display(),
+        a.out.display()
+    );
+    if let Some(s) = &a.shard {
+        cmd.push_str(&format!(" --shard {s}"));
+    }
+    format!(
+        "study: stopped; the finished chunks are kept in {}. Continue with the same options: {cmd}",
+        a.out.join("chunks").display()
+    )
 }
 
 /// `mmcsim merge`.

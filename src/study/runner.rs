@@ -637,6 +637,8 @@ fn run_pending(
     for r in pending {
         let mut s = r.start;
         while s < r.end {
+            // Stop between chunks when asked (the pipeline also stops within a batch).
+            crate::cancel::check()?;
             let e = (s + batch as u64).min(r.end);
             let cases = (s..e).map(|i| plan.case(i)).collect::<Result<Vec<_>>>()?;
             let steps = plan.base.steps.max(1) as u64;
@@ -720,7 +722,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, requirements: &[Requirement]) -> Resu
             ),
         ));
     }
-    let mut rows = Vec::with_capacity(first.n_cases as usize);
+    // Grown as rows are read: `n_cases` is a number from a file (study.json).
+    let mut rows = Vec::new();
     for &i in &order {
         let p = dirs[i].join("cases.csv");
         if !p.exists() {

@@ -507,6 +507,8 @@ impl Study {
                 f.drop_before(step0 + k);
             }
             progress(step0 + k);
+            // A SIGINT/SIGTERM drops the batch here, within one truth chunk of the signal.
+            crate::cancel::check()?;
         }
         debug_assert!(finished || predictors.is_empty());
         Ok(meters
