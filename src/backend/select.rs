@@ -216,7 +216,10 @@ mod tests {
     fn f32_on_the_cpu_runs_the_long_memory_modes_in_f64() {
         let (b, _) = select_backend(BackendKind::Cpu, Precision::F32, Some(1)).unwrap();
         let device = b.info().device;
-        assert!(device.contains("free (omega = 0) modes in f64"), "{device}");
+        assert!(
+            device.contains("free modes and modes with 1 / (zeta omega) >= 400 s in f64"),
+            "{device}"
+        );
         let (b, _) = select_backend(BackendKind::Cpu, Precision::F64, Some(1)).unwrap();
         assert!(!b.info().device.contains("modes in"), "{}", b.info().device);
     }
