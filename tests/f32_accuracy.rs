@@ -149,7 +149,7 @@ fn amsu_reduced_model_full_record_with_settling_cpu_f32() {
 /// from the truth's acceleration rows and the gimbal integrates it twice, so the f32 rounding
 /// of the lightly damped 0.2 Hz array modes (memory `1 / (zeta omega)` of 510-710 s) builds
 /// up in the long windows: with only the free modes in f64 the 1000 s window is 2.5e-3 off
-/// on the full model. The default split (memory of 400 s or more in f64) must pass; the
+/// on the full model. The default split (memory of 300 s or more in f64) must pass; the
 /// free-modes-only split must not, or this record no longer shows the effect.
 #[test]
 fn navbase_feedback_reduced_model_full_record_cpu_f32() {

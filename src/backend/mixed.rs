@@ -34,12 +34,10 @@ pub enum Split {
 }
 
 /// The rounding memory of [`Split::f32_default`], s: a flexible mode forgets its f32
-/// rounding within `1 / (zeta omega)`; at the EOS array modes' 510-710 s that memory matters
-/// in closed loop (docs/gpu.md, "f32 over whole records": the NAVBASE feedback loop of the
-/// reproduction integrates their rounding through the gimbal), at the next modes' 330 s and
-/// less it does not. 400 s sits in that gap, so a frequency scatter up to about 17 % leaves
-/// every case of an EOS batch with the same split.
-pub const F32_MEMORY_S: f64 = 400.0;
+/// rounding within `1 / (zeta omega)`, and in closed loop through a gimbal a long memory
+/// matters (docs/gpu.md, "f32 over whole records": the NAVBASE feedback loop of the
+/// reproduction integrates the EOS array modes' rounding, 510-710 s, and mode 22's, 331 s).
+pub const F32_MEMORY_S: f64 = 300.0;
 
 impl Split {
     /// The free modes (`omega = 0`): what `--precision f32` runs in f64.

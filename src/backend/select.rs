@@ -217,7 +217,7 @@ mod tests {
         let (b, _) = select_backend(BackendKind::Cpu, Precision::F32, Some(1)).unwrap();
         let device = b.info().device;
         assert!(
-            device.contains("free modes and modes with 1 / (zeta omega) >= 400 s in f64"),
+            device.contains("free modes and modes with 1 / (zeta omega) >= 300 s in f64"),
             "{device}"
         );
         let (b, _) = select_backend(BackendKind::Cpu, Precision::F64, Some(1)).unwrap();
