@@ -1139,6 +1139,17 @@ fn random_batches_match_the_plain_loop(u: &Under) {
     }
     configs.push(RandomBatch::new(40, 13, 3, 4));
     configs.push(RandomBatch::new(1, 600, 3, 4).per_case(true, true));
+    // The shapes the cpu-simd backend has specialised kernels for (`simd::kernel`): the
+    // bench's (8 inputs, 5 displacement rows), the MMC truth's (9 displacement and 2
+    // acceleration rows) and predictor's (3 displacement, 2 velocity, 2 acceleration).
+    use Quantity::{Acceleration as A, Displacement as D, Velocity as V};
+    configs.push(
+        RandomBatch::new(3, 37, 8, 0)
+            .quantities(&[D; 5])
+            .per_case(false, true),
+    );
+    configs.push(RandomBatch::new(2, 300, 8, 0).quantities(&[D, D, A, D, D, D, D, A, D, D, D]));
+    configs.push(RandomBatch::new(3, 4, 8, 0).quantities(&[A, D, D, V, A, D, V]));
     let lens = [1, 17, 300, 2];
     let total: usize = lens.iter().sum();
     for shape in configs {

@@ -61,6 +61,24 @@ fn json_has_every_field_and_the_numbers_agree() {
         let fma = peak["fma_per_s"].as_f64().unwrap();
         assert!((limit * 21.0 / fma - 1.0).abs() < 1e-12);
         assert_eq!(peak["cores"], 1);
+        // The measured limit: the probe on the same thread, its best run, / 21.
+        let measured = v["measured_limit_case_mode_steps_per_s"].as_f64().unwrap();
+        let probe = &v["probe"];
+        assert_eq!(probe["threads"], 1);
+        assert!(probe["isa"].as_str().unwrap().len() > 1);
+        let runs: Vec<f64> = probe["fma_per_s_runs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(runs.len(), 6, "3 repetitions before the loop, 3 after");
+        let best = runs.iter().copied().fold(0.0, f64::max);
+        assert_eq!(probe["fma_per_s"].as_f64().unwrap(), best);
+        assert!((measured * 21.0 / best - 1.0).abs() < 1e-12);
+        let mshare = v["share_of_measured_limit"].as_f64().unwrap();
+        assert!((mshare - rate / measured).abs() <= 1e-9 * mshare);
+        assert!(v["share_of_measured_limit_per_cpu_s"].as_f64().unwrap() > 0.0);
         assert!(v["peak_rss_bytes"].as_u64().unwrap() > 0);
     }
 }

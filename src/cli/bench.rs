@@ -24,6 +24,8 @@ use crate::acs::{AcsBank, AcsDesign, AcsParams};
 use rayon::prelude::*;
 
 use crate::backend::host::thread_pool;
+use crate::backend::simd::probe::{self, FmaProbe};
+use crate::backend::simd::Isa;
 use crate::backend::{Backend, Precision};
 use crate::cli::run::BackendArgs;
 use crate::error::{Error, Result};
@@ -115,6 +117,18 @@ pub struct BenchReport {
     pub share_of_limit: Option<f64>,
     /// The peak the limit assumed.
     pub peak: Option<FmaPeak>,
+    /// Measured limit `probe.fma_per_s / 21` (CPU backends): the FMA-throughput probe on the
+    /// same instruction set and thread count, run just before and just after the loop.
+    pub measured_limit_case_mode_steps_per_s: Option<f64>,
+    /// `case_mode_steps_per_s / measured_limit_case_mode_steps_per_s`.
+    pub share_of_measured_limit: Option<f64>,
+    /// What the probe measured.
+    pub probe: Option<FmaProbe>,
+    /// The probe's FMAs per CPU-second of its threads (all repetitions), Linux only.
+    pub probe_fma_per_cpu_s: Option<f64>,
+    /// `case_mode_steps_per_cpu_s / (probe_fma_per_cpu_s / 21)`: the share with the other
+    /// load of a shared machine taken out of both.
+    pub share_of_measured_limit_per_cpu_s: Option<f64>,
     /// CPU seconds all threads of the process spent in the closed-loop run (Linux; `None`
     /// elsewhere): on a shared machine, where the wall time depends on the other load.
     pub cpu_s: Option<f64>,
@@ -247,6 +261,13 @@ pub fn run_bench_jitter(
     };
     let pool = thread_pool(Some(threads))?.expect("a pool for Some(threads)");
 
+    // The measured limit, before and after the loop (the best kept): CPU backends only.
+    let is_cpu = backend.info().backend.starts_with("cpu");
+    let mut probes = Vec::new();
+    if is_cpu {
+        probes.push(run_probe(backend.info().precision, &pool)?);
+    }
+
     let m = N_INPUTS;
     let mut gyro = vec![0.0; 3 * cases];
     let mut torque = vec![0.0; 3 * cases];
@@ -286,11 +307,11 @@ pub fn run_bench_jitter(
         )
     })?;
     let wall_s = t1.elapsed().as_secs_f64();
-    let cpu_s = match (cpu0, process_cpu_ns()) {
-        (Some(a), Some(b)) => Some(b.saturating_sub(a) as f64 * 1e-9),
-        _ => None,
+    let cpu_s = cpu_seconds_since(cpu0);
+    if is_cpu {
+        probes.push(run_probe(backend.info().precision, &pool)?);
     }
-    .filter(|c| *c > 0.0);
+    let (probe, probe_fma_per_cpu_s) = merge_probes(probes);
 
     let mut los_jitter_1s_max = 0.0f64;
     for c in 0..cases {
@@ -318,6 +339,8 @@ pub fn run_bench_jitter(
         None
     };
     let limit = peak.as_ref().map(|p| p.fma_per_s / FMA_PER_MODE_STEP);
+    let measured = probe.as_ref().map(|p| p.fma_per_s / FMA_PER_MODE_STEP);
+    let per_cpu_s = cpu_s.map(|c| work / c);
     let report = BenchReport {
         backend: info.backend,
         precision: info.precision,
@@ -332,12 +355,60 @@ pub fn run_bench_jitter(
         limit_case_mode_steps_per_s: limit,
         share_of_limit: limit.map(|l| rate / l),
         peak,
+        measured_limit_case_mode_steps_per_s: measured,
+        share_of_measured_limit: measured.map(|l| rate / l),
+        probe,
+        probe_fma_per_cpu_s,
+        share_of_measured_limit_per_cpu_s: per_cpu_s
+            .zip(probe_fma_per_cpu_s)
+            .map(|(r, p)| r / (p / FMA_PER_MODE_STEP)),
         cpu_s,
-        case_mode_steps_per_cpu_s: cpu_s.map(|c| work / c),
+        case_mode_steps_per_cpu_s: per_cpu_s,
         peak_rss_bytes: peak_rss_bytes(),
         los_jitter_1s_max,
     };
     Ok((report, jitter))
+}
+
+/// Iterations of each probe chain per repetition: about 15 ms on a 3.5 GHz core doing one
+/// 512-bit FMA per cycle (12 chains), less where it does two.
+const PROBE_ITERS: usize = 4_000_000;
+/// Probe repetitions before and after the loop (the best of all is kept).
+const PROBE_REPS: usize = 3;
+
+/// CPU seconds of this process since `cpu0` (from [`process_cpu_ns`]), `None` if unknown.
+fn cpu_seconds_since(cpu0: Option<u64>) -> Option<f64> {
+    match (cpu0, process_cpu_ns()) {
+        (Some(a), Some(b)) => Some(b.saturating_sub(a) as f64 * 1e-9),
+        _ => None,
+    }
+    .filter(|c| *c > 0.0)
+}
+
+/// One set of probe repetitions on `pool` ([`probe::measure`], the instruction set the
+/// cpu-simd backend detects), with the CPU seconds it took.
+fn run_probe(precision: Precision, pool: &rayon::ThreadPool) -> Result<(FmaProbe, Option<f64>)> {
+    let cpu0 = process_cpu_ns();
+    let p = probe::measure(Isa::detect(), precision, pool, PROBE_ITERS, PROBE_REPS)?;
+    Ok((p, cpu_seconds_since(cpu0)))
+}
+
+/// The probe sets run before and after the loop as one: every repetition, the best rate, and
+/// the FMAs per CPU-second over all of them (`None` if a CPU time is unknown).
+fn merge_probes(sets: Vec<(FmaProbe, Option<f64>)>) -> (Option<FmaProbe>, Option<f64>) {
+    let mut it = sets.into_iter();
+    let Some((mut all, mut cpu)) = it.next() else {
+        return (None, None);
+    };
+    let mut sets = 1;
+    for (p, c) in it {
+        all.fma_per_s = all.fma_per_s.max(p.fma_per_s);
+        all.fma_per_s_runs.extend(p.fma_per_s_runs);
+        cpu = cpu.zip(c).map(|(a, b)| a + b);
+        sets += 1;
+    }
+    let fma = (sets * PROBE_REPS * all.threads * all.chains * all.lanes * all.iters) as f64;
+    (Some(all), cpu.map(|c| fma / c))
 }
 
 /// The FMA peak of `cores` cores of this CPU at `precision`, or `None` where the clock is unknown.
@@ -424,10 +495,32 @@ pub fn report_text(r: &BenchReport) -> String {
     if let (Some(c), Some(rc)) = (r.cpu_s, r.case_mode_steps_per_cpu_s) {
         s += &format!("{rc:.3e} case-mode-steps per CPU-second ({c:.3} CPU-s over all threads)\n");
     }
+    if let (Some(p), Some(l), Some(share)) = (
+        &r.probe,
+        r.measured_limit_case_mode_steps_per_s,
+        r.share_of_measured_limit,
+    ) {
+        s += &format!(
+            "measured limit {l:.3e} case-mode-steps/s: {:.1} % of it\n  FMA probe {:.3e} FMA/s: {}, {} threads x {} chains x {} lanes, best of {} runs, / {FMA_PER_MODE_STEP} FMA per mode-step\n",
+            100.0 * share,
+            p.fma_per_s,
+            p.isa,
+            p.threads,
+            p.chains,
+            p.lanes,
+            p.fma_per_s_runs.len()
+        );
+        if let Some(sc) = r.share_of_measured_limit_per_cpu_s {
+            s += &format!(
+                "  per CPU-second (kernel and probe): {:.1} % of it\n",
+                100.0 * sc
+            );
+        }
+    }
     match (&r.peak, r.limit_case_mode_steps_per_s, r.share_of_limit) {
         (Some(p), Some(l), Some(share)) => {
             s += &format!(
-                "arithmetic limit {l:.3e} case-mode-steps/s: {:.1} % of it\n  peak {:.3e} FMA/s: {}\n",
+                "nominal-clock limit {l:.3e} case-mode-steps/s: {:.1} % of it\n  peak {:.3e} FMA/s: {}\n",
                 100.0 * share,
                 p.fma_per_s,
                 p.how

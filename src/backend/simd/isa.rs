@@ -9,7 +9,7 @@
 //! registers (16 lanes) per group: measured 15-20% faster on Zen 4 (more
 //! independent work per step), while two registers gained nothing for f32.
 
-use super::kernel::{tile, tile_fixed, Dims, FIXED_M, FIXED_ND};
+use super::kernel::{tile, tile_fixed, Dims, Shape, BENCH, PREDICTOR, TRUTH};
 use super::lanes::Arr;
 
 /// The instruction set a batch's kernel was compiled for.
@@ -66,23 +66,38 @@ impl std::fmt::Display for Isa {
 pub type TileFn<T, const L: usize> =
     unsafe fn(&Dims, &[[T; L]], &[[T; L]], &mut [[T; L]], &[T], usize, &mut [[T; L]]);
 
-/// The two compiled copies of one instruction set and element type: [`tile`] for any
-/// shape, and [`tile_fixed`] for the EOS shape (8 inputs, 5 displacement rows).
+/// Shapes with a specialised kernel per instruction set and element type.
+pub const N_FIXED: usize = 3;
+
+/// The compiled copies of one instruction set and element type: [`tile`] for any shape, and
+/// [`tile_fixed`] for each shape that has its own ([`BENCH`], [`TRUTH`], [`PREDICTOR`]).
 #[derive(Clone, Copy)]
 pub struct Kernels<T, const L: usize> {
     /// Any channel and row counts.
     pub generic: TileFn<T, L>,
-    /// `m = 8`, 5 displacement rows, no velocity or acceleration rows.
-    pub fixed: TileFn<T, L>,
+    /// The specialised copies, each with the shape it was compiled for.
+    pub fixed: [(Shape, TileFn<T, L>); N_FIXED],
+    /// Whether the specialised copies are used (false: the generic one for every shape).
+    pub specialise: bool,
 }
 
 impl<T, const L: usize> Kernels<T, L> {
-    /// These kernels, or the generic one twice if `specialise` is false.
+    /// These kernels, with the specialised copies used only if `specialise` is true.
     pub fn specialised(self, specialise: bool) -> Self {
-        Self {
-            fixed: if specialise { self.fixed } else { self.generic },
-            ..self
-        }
+        Self { specialise, ..self }
+    }
+
+    /// The specialised copy for `shape`, if it has one and they are used.
+    pub fn specialised_for(&self, shape: Shape) -> Option<TileFn<T, L>> {
+        self.fixed
+            .iter()
+            .find(|(s, _)| self.specialise && *s == shape)
+            .map(|&(_, f)| f)
+    }
+
+    /// The kernel for `shape`: its specialised copy if it has one, else the generic one.
+    pub fn for_shape(&self, shape: Shape) -> TileFn<T, L> {
+        self.specialised_for(shape).unwrap_or(self.generic)
     }
 }
 
@@ -101,11 +116,36 @@ pub const PORTABLE_F32: usize = 4;
 
 /// Whether the portable copy may use fused multiply-adds: only where the build
 /// target has them in hardware (otherwise `mul_add` is a slow library call).
-const PORTABLE_FUSED: bool = cfg!(any(target_arch = "aarch64", target_feature = "fma"));
+pub(super) const PORTABLE_FUSED: bool = cfg!(any(target_arch = "aarch64", target_feature = "fma"));
 
+/// One [`tile_fixed`] copy for `$shape`, compiled with the attributes given.
+macro_rules! fixed_copy {
+    (#[cfg($cfg:meta)] $(#[target_feature($tf:meta)])? $fixed:ident, $shape:ident, $t:ty, $l:expr, $h:expr, $vh:ty) => {
+        #[cfg($cfg)]
+        $(#[target_feature($tf)])?
+        #[doc = concat!("[`tile_fixed`] (", stringify!($t), ", shape [`", stringify!($shape), "`]) compiled as `", stringify!($fixed), "`.")]
+        pub fn $fixed(
+            d: &Dims,
+            coef: &[[$t; $l]],
+            shapes: &[[$t; $l]],
+            state: &mut [[$t; $l]],
+            u: &[$t],
+            steps: usize,
+            yacc: &mut [[$t; $l]],
+        ) {
+            tile_fixed::<$t, $l, $h, $vh, { $shape.m }, { $shape.nd }, { $shape.nv }, { $shape.na }>(
+                d, coef, shapes, state, u, steps, yacc,
+            )
+        }
+    };
+}
+
+/// The generic copy, one specialised copy per shape ([`BENCH`], [`TRUTH`], [`PREDICTOR`]) and
+/// the [`Kernels`] constant that holds them, for one instruction set and element type.
 macro_rules! wrapper {
-    ($(#[$attr:meta])* $name:ident, $fixed:ident, $t:ty, $l:expr, $v:ty, $h:expr, $vh:ty) => {
-        $(#[$attr])*
+    (#[cfg($cfg:meta)] $(#[target_feature($tf:meta)])? $kernels:ident, $name:ident, [$bench:ident, $truth:ident, $predictor:ident], $t:ty, $l:expr, $v:ty, $h:expr, $vh:ty) => {
+        #[cfg($cfg)]
+        $(#[target_feature($tf)])?
         #[doc = concat!("[`tile`] for `", stringify!($t), "` compiled as `", stringify!($name), "`.")]
         pub fn $name(
             d: &Dims,
@@ -119,27 +159,30 @@ macro_rules! wrapper {
             tile::<$t, $l, $v>(d, coef, shapes, state, u, steps, yacc)
         }
 
-        $(#[$attr])*
-        #[doc = concat!("[`tile_fixed`] (", stringify!($t), ", 8 inputs, 5 displacement rows) compiled as `", stringify!($fixed), "`.")]
-        pub fn $fixed(
-            d: &Dims,
-            coef: &[[$t; $l]],
-            shapes: &[[$t; $l]],
-            state: &mut [[$t; $l]],
-            u: &[$t],
-            steps: usize,
-            yacc: &mut [[$t; $l]],
-        ) {
-            tile_fixed::<$t, $l, $h, $vh, FIXED_M, FIXED_ND>(d, coef, shapes, state, u, steps, yacc)
-        }
+        fixed_copy!(#[cfg($cfg)] $(#[target_feature($tf)])? $bench, BENCH, $t, $l, $h, $vh);
+        fixed_copy!(#[cfg($cfg)] $(#[target_feature($tf)])? $truth, TRUTH, $t, $l, $h, $vh);
+        fixed_copy!(#[cfg($cfg)] $(#[target_feature($tf)])? $predictor, PREDICTOR, $t, $l, $h, $vh);
+
+        #[cfg($cfg)]
+        #[doc = concat!("Every compiled copy of `", stringify!($name), "`.")]
+        pub const $kernels: Kernels<$t, $l> = Kernels {
+            generic: $name,
+            fixed: [(BENCH, $bench), (TRUTH, $truth), (PREDICTOR, $predictor)],
+            specialise: true,
+        };
     };
 }
 
 wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,fma")]
+    KERNELS_AVX512_F64,
     tile_avx512_f64,
-    tile_avx512_f64_fixed,
+    [
+        tile_avx512_f64_bench,
+        tile_avx512_f64_truth,
+        tile_avx512_f64_predictor
+    ],
     f64,
     AVX512_F64,
     super::lanes::X2<std::arch::x86_64::__m512d>,
@@ -149,8 +192,13 @@ wrapper!(
 wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,fma")]
+    KERNELS_AVX512_F32,
     tile_avx512_f32,
-    tile_avx512_f32_fixed,
+    [
+        tile_avx512_f32_bench,
+        tile_avx512_f32_truth,
+        tile_avx512_f32_predictor
+    ],
     f32,
     AVX512_F32,
     std::arch::x86_64::__m512,
@@ -160,8 +208,13 @@ wrapper!(
 wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
+    KERNELS_AVX2_F64,
     tile_avx2_f64,
-    tile_avx2_f64_fixed,
+    [
+        tile_avx2_f64_bench,
+        tile_avx2_f64_truth,
+        tile_avx2_f64_predictor
+    ],
     f64,
     AVX2_F64,
     std::arch::x86_64::__m256d,
@@ -171,8 +224,13 @@ wrapper!(
 wrapper!(
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
+    KERNELS_AVX2_F32,
     tile_avx2_f32,
-    tile_avx2_f32_fixed,
+    [
+        tile_avx2_f32_bench,
+        tile_avx2_f32_truth,
+        tile_avx2_f32_predictor
+    ],
     f32,
     AVX2_F32,
     std::arch::x86_64::__m256,
@@ -180,8 +238,10 @@ wrapper!(
     std::arch::x86_64::__m256
 );
 wrapper!(
+    #[cfg(all())]
+    KERNELS_PORTABLE_F64,
     tile_portable_f64,
-    tile_portable_f64_fixed,
+    [tile_portable_f64_bench, tile_portable_f64_truth, tile_portable_f64_predictor],
     f64,
     PORTABLE_F64,
     Arr<f64, PORTABLE_F64, PORTABLE_FUSED>,
@@ -189,8 +249,10 @@ wrapper!(
     Arr<f64, PORTABLE_F64, PORTABLE_FUSED>
 );
 wrapper!(
+    #[cfg(all())]
+    KERNELS_PORTABLE_F32,
     tile_portable_f32,
-    tile_portable_f32_fixed,
+    [tile_portable_f32_bench, tile_portable_f32_truth, tile_portable_f32_predictor],
     f32,
     PORTABLE_F32,
     Arr<f32, PORTABLE_F32, PORTABLE_FUSED>,

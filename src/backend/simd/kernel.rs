@@ -128,11 +128,56 @@ pub fn tile<T: Real, const L: usize, V: Lanes<T, L>>(
     }
 }
 
-/// Input channels of the shape-specialised kernel [`tile_fixed`] is compiled for: the
-/// EOS A-1 configuration (3 disturbance, 2 gimbal, 3 wheel torques).
-pub const FIXED_M: usize = 8;
-/// Displacement output rows of the specialised kernel (LOS roll, LOS yaw, 3 gyro axes).
-pub const FIXED_ND: usize = 5;
+/// A batch shape: input channels and displacement, velocity and acceleration rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shape {
+    /// Input channels `m`.
+    pub m: usize,
+    /// Displacement rows.
+    pub nd: usize,
+    /// Velocity rows.
+    pub nv: usize,
+    /// Acceleration rows.
+    pub na: usize,
+}
+
+impl Dims {
+    /// The shape of these dims (everything but the lane groups).
+    pub fn shape(&self) -> Shape {
+        Shape {
+            m: self.m,
+            nd: self.nd,
+            nv: self.nv,
+            na: self.na,
+        }
+    }
+}
+
+/// `mmcsim bench`'s shape, the EOS A-1 truth model as the bench drives it: 8 inputs (3
+/// disturbance, 2 gimbal, 3 wheel torques), 5 displacement rows (LOS roll and yaw, 3 gyros).
+pub const BENCH: Shape = Shape {
+    m: 8,
+    nd: 5,
+    nv: 0,
+    na: 0,
+};
+/// The MMC pipeline's truth batch on the EOS A-1 scenarios (`mmc::pipeline::truth`): 8
+/// inputs; LOS, gyro, base and gimbal-angle displacement rows (9) and 2 acceleration rows
+/// (the feedback sensor).
+pub const TRUTH: Shape = Shape {
+    m: 8,
+    nd: 9,
+    nv: 0,
+    na: 2,
+};
+/// The MMC pipeline's predictor batch on the EOS A-1 scenarios (`mmc::pipeline::predictor`):
+/// 8 inputs; base acceleration (2 rows), gyro displacement (3), base velocity (2).
+pub const PREDICTOR: Shape = Shape {
+    m: 8,
+    nd: 3,
+    nv: 2,
+    na: 2,
+};
 
 /// Lanes `h * H .. (h + 1) * H` of `a`.
 #[inline(always)]
@@ -146,17 +191,53 @@ fn part_mut<T, const L: usize, const H: usize>(a: &mut [T; L], h: usize) -> &mut
     (&mut a[h * H..(h + 1) * H]).try_into().unwrap()
 }
 
-/// [`tile`] for exactly `M` inputs and `P` displacement rows (no velocity or acceleration
-/// rows), with the same arithmetic in the same order, so the same bits.
+/// The modal force `sum_j phi_in[j] u[j]` of one lane part, in channel order (as [`force`]).
+#[inline(always)]
+fn force_fixed<T: Real, const H: usize, V: Lanes<T, H>, const M: usize>(
+    phi_in: &[V; M],
+    u: &[T],
+) -> V {
+    let uk: &[T; M] = u[..M].try_into().unwrap();
+    let mut f = V::zero();
+    for j in 0..M {
+        f = V::fma(phi_in[j], V::splat(uk[j]), f);
+    }
+    f
+}
+
+/// Lanes part `h` of `a`, loaded.
+#[inline(always)]
+fn load_part<T: Real, const L: usize, const H: usize, V: Lanes<T, H>>(a: &[T; L], h: usize) -> V {
+    V::load(part::<T, L, H>(a, h))
+}
+
+/// `y[r] += phi[r] * x` on lanes part `h` of each row `y[r]`.
+#[inline(always)]
+fn accumulate_part<T: Real, const L: usize, const H: usize, V: Lanes<T, H>, const R: usize>(
+    y: &mut [[T; L]],
+    phi: &[V; R],
+    x: V,
+    h: usize,
+) {
+    for (yr, &ph) in y[..R].iter_mut().zip(phi) {
+        let yr = part_mut::<T, L, H>(yr, h);
+        V::fma(ph, x, V::load(yr)).store(yr);
+    }
+}
+
+/// [`tile`] for exactly `M` inputs and `ND`, `NV`, `NA` displacement, velocity and
+/// acceleration rows, with the same arithmetic in the same order, so the same bits.
 ///
 /// Why: with the channel and row counts known at compile time the loops over them
 /// unroll and a lane group's coefficients, input and output shape rows stay in
-/// registers for the whole tile, instead of being reloaded every step (the generic
-/// kernel's loads competed with its FMAs). To fit the 32 vector registers, a lane
-/// group of `L` lanes is stepped as `L / H` independent parts of `H` lanes (one
-/// register each): lanes never mix, so each lane's numbers are those of [`tile`].
+/// registers for the whole tile (as far as the 32 vector registers go; the rest are
+/// read from L1), instead of being reloaded every step (the generic kernel's loads
+/// competed with its FMAs). A lane group of `L` lanes is stepped as `L / H`
+/// independent parts of `H` lanes (one register each): lanes never mix, and each
+/// output lane still gets its groups' terms in group order, so each lane's numbers are
+/// those of [`tile`].
 ///
-/// The caller must pass `d.m == M`, `d.nd == P`, `d.nv == d.na == 0`, and `H` dividing `L`.
+/// The caller must pass dims of this shape (`d.m == M`, ...), and `H` dividing `L`.
 #[inline(always)]
 pub fn tile_fixed<
     T: Real,
@@ -164,7 +245,9 @@ pub fn tile_fixed<
     const H: usize,
     V: Lanes<T, H>,
     const M: usize,
-    const P: usize,
+    const ND: usize,
+    const NV: usize,
+    const NA: usize,
 >(
     d: &Dims,
     coef: &[[T; L]],
@@ -175,53 +258,64 @@ pub fn tile_fixed<
     yacc: &mut [[T; L]],
 ) {
     const { assert!(H > 0 && L.is_multiple_of(H)) };
-    debug_assert!(d.m == M && d.nd == P && d.nv == 0 && d.na == 0);
-    let rows = M + P;
-    let yacc = &mut yacc[..steps * P];
+    debug_assert!(d.m == M && d.nd == ND && d.nv == NV && d.na == NA);
+    let p = ND + NV + NA;
+    let rows = M + p;
+    let yacc = &mut yacc[..steps * p];
     yacc.fill([T::ZERO; L]);
     let u = &u[..(steps + 1) * M];
-    let force = |phi_in: &[V; M], k: usize| -> V {
-        let uk: &[T; M] = u[k * M..(k + 1) * M].try_into().unwrap();
-        let mut f = V::zero();
-        for j in 0..M {
-            f = V::fma(phi_in[j], V::splat(uk[j]), f);
-        }
-        f
-    };
+    // No closures here: a closure is its own function, without the target features of the
+    // wrapper this is inlined into, and LLVM stopped inlining them once the kernel grew.
     for g in 0..d.groups {
         let c = &coef[g * N_COEF..(g + 1) * N_COEF];
         let sh = &shapes[g * rows..(g + 1) * rows];
         let st = &mut state[2 * g..2 * g + 2];
         for h in 0..L / H {
-            let ld = |a: &[T; L]| V::load(part::<T, L, H>(a, h));
-            // The two acceleration coefficients are not needed: no acceleration rows.
+            macro_rules! ld {
+                ($a:expr) => {
+                    load_part::<T, L, H, V>($a, h)
+                };
+            }
             let (e11, e12, e21, e22) = (
-                ld(&c[coef::E11]),
-                ld(&c[coef::E12]),
-                ld(&c[coef::E21]),
-                ld(&c[coef::E22]),
+                ld!(&c[coef::E11]),
+                ld!(&c[coef::E12]),
+                ld!(&c[coef::E21]),
+                ld!(&c[coef::E22]),
             );
             let (g0q, g0v, g1q, g1v) = (
-                ld(&c[coef::G0Q]),
-                ld(&c[coef::G0V]),
-                ld(&c[coef::G1Q]),
-                ld(&c[coef::G1V]),
+                ld!(&c[coef::G0Q]),
+                ld!(&c[coef::G0V]),
+                ld!(&c[coef::G1Q]),
+                ld!(&c[coef::G1V]),
             );
-            let phi_in: [V; M] = std::array::from_fn(|j| ld(&sh[j]));
-            let phi_d: [V; P] = std::array::from_fn(|r| ld(&sh[M + r]));
-            let (mut q, mut v) = (ld(&st[0]), ld(&st[1]));
-            let mut f0 = force(&phi_in, 0);
+            // The two acceleration coefficients only where there are acceleration rows.
+            let (tzw, w2) = if NA > 0 {
+                (ld!(&c[coef::TWO_ZETA_OMEGA]), ld!(&c[coef::OMEGA_SQ]))
+            } else {
+                (V::zero(), V::zero())
+            };
+            let phi_in: [V; M] = std::array::from_fn(|j| ld!(&sh[j]));
+            let phi_d: [V; ND] = std::array::from_fn(|r| ld!(&sh[M + r]));
+            let phi_v: [V; NV] = std::array::from_fn(|r| ld!(&sh[M + ND + r]));
+            let phi_a: [V; NA] = std::array::from_fn(|r| ld!(&sh[M + ND + NV + r]));
+            let (mut q, mut v) = (ld!(&st[0]), ld!(&st[1]));
+            let mut f0 = force_fixed::<T, H, V, M>(&phi_in, u);
             for k in 0..steps {
-                let f1 = force(&phi_in, k + 1);
+                let f1 = force_fixed::<T, H, V, M>(&phi_in, &u[(k + 1) * M..]);
                 // Exact update in increment form: x += E x + G0 f0 + G1 f1 (as in `tile`).
                 let dq = V::fma(e11, q, V::fma(e12, v, V::fma(g0q, f0, V::mul(g1q, f1))));
                 let dv = V::fma(e21, q, V::fma(e22, v, V::fma(g0v, f0, V::mul(g1v, f1))));
                 q = V::add(q, dq);
                 v = V::add(v, dv);
-                let y: &mut [[T; L]; P] = (&mut yacc[k * P..(k + 1) * P]).try_into().unwrap();
-                for r in 0..P {
-                    let yr = part_mut::<T, L, H>(&mut y[r], h);
-                    V::fma(phi_d[r], q, V::load(yr)).store(yr);
+                let y = &mut yacc[k * p..(k + 1) * p];
+                let (yd, rest) = y.split_at_mut(ND);
+                let (yv, ya) = rest.split_at_mut(NV);
+                accumulate_part::<T, L, H, V, ND>(yd, &phi_d, q, h);
+                accumulate_part::<T, L, H, V, NV>(yv, &phi_v, v, h);
+                if NA > 0 {
+                    // q'' = f1 - 2 zeta omega q' - omega^2 q, as in `tile`.
+                    let a = V::fma(w2, q, V::fma(tzw, v, f1));
+                    accumulate_part::<T, L, H, V, NA>(ya, &phi_a, a, h);
                 }
                 f0 = f1;
             }

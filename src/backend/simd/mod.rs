@@ -24,6 +24,7 @@
 mod isa;
 mod kernel;
 mod lanes;
+pub mod probe;
 mod real;
 
 pub use self::isa::Isa;
@@ -31,7 +32,7 @@ pub use self::isa::Isa;
 use rayon::prelude::*;
 
 use self::isa::{Kernels, TileFn};
-use self::kernel::{Dims, FIXED_M, FIXED_ND, N_COEF};
+use self::kernel::{Dims, N_COEF};
 use self::real::Real;
 use crate::backend::host::{cpu_model, thread_pool};
 use crate::backend::{
@@ -115,63 +116,40 @@ impl Backend for CpuBackend {
     fn create_batch(&self, spec: &BatchSpec) -> Result<Box<dyn Batch>> {
         spec.validate()?;
         let pool = thread_pool(self.threads)?;
+        let sp = self.specialise;
         let batch: Box<dyn Batch> = match (self.precision, self.isa) {
             #[cfg(target_arch = "x86_64")]
             (Precision::F64, Isa::Avx512) => Box::new(LaneBatch::<f64, { isa::AVX512_F64 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_avx512_f64,
-                    fixed: isa::tile_avx512_f64_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_AVX512_F64.specialised(sp),
                 pool,
             )),
             #[cfg(target_arch = "x86_64")]
             (Precision::F32, Isa::Avx512) => Box::new(LaneBatch::<f32, { isa::AVX512_F32 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_avx512_f32,
-                    fixed: isa::tile_avx512_f32_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_AVX512_F32.specialised(sp),
                 pool,
             )),
             #[cfg(target_arch = "x86_64")]
             (Precision::F64, Isa::Avx2) => Box::new(LaneBatch::<f64, { isa::AVX2_F64 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_avx2_f64,
-                    fixed: isa::tile_avx2_f64_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_AVX2_F64.specialised(sp),
                 pool,
             )),
             #[cfg(target_arch = "x86_64")]
             (Precision::F32, Isa::Avx2) => Box::new(LaneBatch::<f32, { isa::AVX2_F32 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_avx2_f32,
-                    fixed: isa::tile_avx2_f32_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_AVX2_F32.specialised(sp),
                 pool,
             )),
             (Precision::F64, _) => Box::new(LaneBatch::<f64, { isa::PORTABLE_F64 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_portable_f64,
-                    fixed: isa::tile_portable_f64_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_PORTABLE_F64.specialised(sp),
                 pool,
             )),
             (Precision::F32, _) => Box::new(LaneBatch::<f32, { isa::PORTABLE_F32 }>::new(
                 spec,
-                isa::Kernels {
-                    generic: isa::tile_portable_f32,
-                    fixed: isa::tile_portable_f32_fixed,
-                }
-                .specialised(self.specialise),
+                isa::KERNELS_PORTABLE_F32.specialised(sp),
                 pool,
             )),
         };
@@ -219,12 +197,8 @@ impl<T: Real, const L: usize> LaneBatch<T, L> {
             na: count(Quantity::Acceleration),
         };
         let groups = dims.groups;
-        // The shape-specialised copy where it applies: the same bits, fewer loads.
-        let kernel = if (dims.m, dims.nd, dims.nv, dims.na) == (FIXED_M, FIXED_ND, 0, 0) {
-            kernels.fixed
-        } else {
-            kernels.generic
-        };
+        // The shape-specialised copy where there is one: the same bits, fewer loads.
+        let kernel = kernels.for_shape(dims.shape());
 
         let mut coef = vec![[T::ZERO; L]; b * groups * N_COEF];
         for (i, mut values) in spec.packed_coefficients().into_iter().enumerate() {
@@ -490,12 +464,28 @@ mod tests {
     use super::*;
     use crate::fixtures;
 
-    /// An EOS-shaped batch (8 inputs, 5 displacement rows, per-case output shapes) with
-    /// modes of every regime, and an initial state.
-    fn eos_shaped(cases: usize, modes: usize) -> (BatchSpec, Vec<f64>) {
+    /// A batch of `shape` (its rows interleaved: displacement, velocity and acceleration
+    /// rows alternate, so the kernel's row grouping is exercised) with modes of every
+    /// regime, per-case output shapes, and an initial state.
+    fn shaped(shape: kernel::Shape, cases: usize, modes: usize) -> (BatchSpec, Vec<f64>) {
         let mut rng = fixtures::stream(0x9E37_79B9_7F4A_7C15);
-        let spec = fixtures::RandomBatch::new(cases, modes, FIXED_M, 0)
-            .quantities(&[Quantity::Displacement; FIXED_ND])
+        let mut left = [shape.nd, shape.nv, shape.na];
+        let kinds = [
+            Quantity::Displacement,
+            Quantity::Velocity,
+            Quantity::Acceleration,
+        ];
+        let mut quantities = Vec::new();
+        while left.iter().any(|&n| n > 0) {
+            for (n, q) in left.iter_mut().zip(kinds) {
+                if *n > 0 {
+                    quantities.push(q);
+                    *n -= 1;
+                }
+            }
+        }
+        let spec = fixtures::RandomBatch::new(cases, modes, shape.m, 0)
+            .quantities(&quantities)
             .per_case(false, true)
             .spec(&mut rng);
         let state0 = fixtures::sym_vec(&mut rng, cases * modes * 2);
@@ -519,30 +509,45 @@ mod tests {
     }
 
     #[test]
-    fn the_specialised_kernel_gives_the_generic_kernels_bits() {
+    fn every_specialised_kernel_gives_the_generic_kernels_bits() {
         // The same FMAs in the same order on the same lanes: equal bits, not just close.
         // 37 modes: a padded last lane group on every instruction set; 2 slices of 256
         // modes at 300 modes, so both thread paths (per case, per case and slice) run.
-        for (cases, modes) in [(3, 37), (1, 300)] {
-            let (spec, state0) = eos_shaped(cases, modes);
-            for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
-                if !isa.is_supported() {
-                    continue;
-                }
-                for precision in [Precision::F64, Precision::F32] {
-                    let fast = CpuBackend::with_isa(precision, Some(2), isa).unwrap();
-                    let (y, st) = run(&fast, &spec, &state0);
-                    let (y_ref, st_ref) = run(&fast.clone().generic_only(), &spec, &state0);
-                    assert!(y.iter().any(|v| *v != 0.0) && y.iter().all(|v| v.is_finite()));
-                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&y), bits(&y_ref), "{isa} {precision} {cases}x{modes}");
-                    assert_eq!(
-                        bits(&st),
-                        bits(&st_ref),
-                        "{isa} {precision} {cases}x{modes}"
-                    );
+        // Every shape with its own kernel: the bench's, the pipeline's truth and predictor.
+        use kernel::{BENCH, PREDICTOR, TRUTH};
+        for shape in [BENCH, TRUTH, PREDICTOR] {
+            for (cases, modes) in [(3, 37), (1, 300)] {
+                let (spec, state0) = shaped(shape, cases, modes);
+                for isa in [Isa::Avx512, Isa::Avx2, Isa::Portable] {
+                    if !isa.is_supported() {
+                        continue;
+                    }
+                    for precision in [Precision::F64, Precision::F32] {
+                        let fast = CpuBackend::with_isa(precision, Some(2), isa).unwrap();
+                        let (y, st) = run(&fast, &spec, &state0);
+                        let (y_ref, st_ref) = run(&fast.clone().generic_only(), &spec, &state0);
+                        assert!(y.iter().any(|v| *v != 0.0) && y.iter().all(|v| v.is_finite()));
+                        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        let at = format!("{shape:?} {isa} {precision} {cases}x{modes}");
+                        assert_eq!(bits(&y), bits(&y_ref), "{at}");
+                        assert_eq!(bits(&st), bits(&st_ref), "{at}");
+                    }
                 }
             }
         }
+    }
+
+    #[test]
+    fn each_shape_with_its_own_kernel_gets_it_and_others_the_generic_one() {
+        // A shape lookup that never matched would leave the test above comparing the
+        // generic kernel with itself.
+        use kernel::{Shape, BENCH, PREDICTOR, TRUTH};
+        let k = isa::KERNELS_PORTABLE_F64;
+        for shape in [BENCH, TRUTH, PREDICTOR] {
+            assert!(k.specialised_for(shape).is_some(), "{shape:?}");
+            assert!(k.specialised(false).specialised_for(shape).is_none());
+        }
+        assert!(k.specialised_for(Shape { nd: 4, ..BENCH }).is_none());
+        assert!(k.specialised_for(Shape { na: 0, ..TRUTH }).is_none());
     }
 }
