@@ -211,31 +211,62 @@ fn load_part<T: Real, const L: usize, const H: usize, V: Lanes<T, H>>(a: &[T; L]
     V::load(part::<T, L, H>(a, h))
 }
 
-/// `y[r] += phi[r] * x` on lanes part `h` of each row `y[r]`.
+/// `y[r] += sum_i phi[i][r] * x[i]` on lanes part `h` of each row `y[r]`, the terms added
+/// one after the other in `i` order (the order of the groups `i` stands for): the same
+/// roundings as adding each group's term to the stored row in turn.
 #[inline(always)]
-fn accumulate_part<T: Real, const L: usize, const H: usize, V: Lanes<T, H>, const R: usize>(
+fn accumulate_parts<
+    T: Real,
+    const L: usize,
+    const H: usize,
+    V: Lanes<T, H>,
+    const R: usize,
+    const G: usize,
+>(
     y: &mut [[T; L]],
-    phi: &[V; R],
-    x: V,
+    phi: &[[V; R]; G],
+    x: &[V; G],
     h: usize,
 ) {
-    for (yr, &ph) in y[..R].iter_mut().zip(phi) {
+    for (r, yr) in y[..R].iter_mut().enumerate() {
         let yr = part_mut::<T, L, H>(yr, h);
-        V::fma(ph, x, V::load(yr)).store(yr);
+        let mut acc = V::load(yr);
+        for i in 0..G {
+            acc = V::fma(phi[i][r], x[i], acc);
+        }
+        acc.store(yr);
     }
 }
+
+/// Lane groups [`tile_fixed`] steps side by side.
+///
+/// Why: a group's state update is a chain of dependent FMAs (`v -> q -> v`, about 11
+/// cycles a step at 4-cycle FMA latency) against about 10 cycles of FMA throughput for the
+/// whole step: one group alone leaves the FMA pipes idle while the chain drains, two
+/// interleave. Measured on AMD EPYC (Zen 3, AVX2): 1.1-1.4x (f64) and 1.4-1.7x (f32) on the
+/// bench shape, 1.2-1.4x (f64) and 1.5-1.8x (f32) on the truth shape, with the forces first
+/// (see [`tile_fixed`]); three gained nothing more (register spills).
+pub const INTERLEAVE: usize = 2;
 
 /// [`tile`] for exactly `M` inputs and `ND`, `NV`, `NA` displacement, velocity and
 /// acceleration rows, with the same arithmetic in the same order, so the same bits.
 ///
 /// Why: with the channel and row counts known at compile time the loops over them
 /// unroll and a lane group's coefficients, input and output shape rows stay in
-/// registers for the whole tile (as far as the 32 vector registers go; the rest are
-/// read from L1), instead of being reloaded every step (the generic kernel's loads
-/// competed with its FMAs). A lane group of `L` lanes is stepped as `L / H`
-/// independent parts of `H` lanes (one register each): lanes never mix, and each
-/// output lane still gets its groups' terms in group order, so each lane's numbers are
-/// those of [`tile`].
+/// registers for the whole tile (as far as the vector registers go; the rest are read
+/// from L1), instead of being reloaded every step (the generic kernel's loads competed
+/// with its FMAs). A lane group of `L` lanes is stepped as `L / H` independent parts of
+/// `H` lanes (one register each): lanes never mix.
+///
+/// Latency hiding, both without changing an operation or its order:
+/// * the modal forces of every step of the tile are computed first, into a buffer (each a
+///   chain of `M` FMAs that depends on no state, so all steps' chains overlap), and
+/// * the state recurrence then steps [`INTERLEAVE`] lane groups at once, their output
+///   terms added to each output row in group order ([`accumulate_parts`]).
+///
+/// Each output lane still gets its groups' terms in group order, each lane's state the
+/// same FMAs, so each lane's numbers are those of [`tile`] (unit tests, every shape and
+/// instruction set, both precisions).
 ///
 /// The caller must pass dims of this shape (`d.m == M`, ...), and `H` dividing `L`.
 #[inline(always)]
@@ -260,67 +291,143 @@ pub fn tile_fixed<
     const { assert!(H > 0 && L.is_multiple_of(H)) };
     debug_assert!(d.m == M && d.nd == ND && d.nv == NV && d.na == NA);
     let p = ND + NV + NA;
-    let rows = M + p;
     let yacc = &mut yacc[..steps * p];
     yacc.fill([T::ZERO; L]);
-    let u = &u[..(steps + 1) * M];
+    let t = Tile {
+        coef,
+        shapes,
+        u: &u[..(steps + 1) * M],
+        steps,
+    };
+    // `[step][group of the block]` forces of one lane part, reused by every block.
+    let mut forces = vec![V::zero(); (steps + 1) * INTERLEAVE];
+    let mut g = 0;
+    // Blocks in group order (the last groups one by one): the output rows get the groups'
+    // terms in group order.
+    while g < d.groups {
+        if d.groups - g >= INTERLEAVE {
+            fixed_block::<T, L, H, V, M, ND, NV, NA, INTERLEAVE>(&t, g, state, yacc, &mut forces);
+            g += INTERLEAVE;
+        } else {
+            fixed_block::<T, L, H, V, M, ND, NV, NA, 1>(&t, g, state, yacc, &mut forces);
+            g += 1;
+        }
+    }
+}
+
+/// What every block of a [`tile_fixed`] call reads.
+struct Tile<'a, T, const L: usize> {
+    coef: &'a [[T; L]],
+    shapes: &'a [[T; L]],
+    /// `[steps + 1][M]` input samples.
+    u: &'a [T],
+    steps: usize,
+}
+
+/// Lane groups `g0 .. g0 + G` of a [`tile_fixed`] call, every lane part, every step: the
+/// forces first into `forces` (`[step][G]`), then the recurrence of the `G` groups side by
+/// side, their terms added to `yacc` in group order.
+#[inline(always)]
+fn fixed_block<
+    T: Real,
+    const L: usize,
+    const H: usize,
+    V: Lanes<T, H>,
+    const M: usize,
+    const ND: usize,
+    const NV: usize,
+    const NA: usize,
+    const G: usize,
+>(
+    t: &Tile<'_, T, L>,
+    g0: usize,
+    state: &mut [[T; L]],
+    yacc: &mut [[T; L]],
+    forces: &mut [V],
+) {
+    let (p, steps) = (ND + NV + NA, t.steps);
+    let rows = M + p;
+    let forces = &mut forces[..(steps + 1) * G];
     // No closures here: a closure is its own function, without the target features of the
     // wrapper this is inlined into, and LLVM stopped inlining them once the kernel grew.
-    for g in 0..d.groups {
-        let c = &coef[g * N_COEF..(g + 1) * N_COEF];
-        let sh = &shapes[g * rows..(g + 1) * rows];
-        let st = &mut state[2 * g..2 * g + 2];
-        for h in 0..L / H {
-            macro_rules! ld {
-                ($a:expr) => {
-                    load_part::<T, L, H, V>($a, h)
-                };
-            }
-            let (e11, e12, e21, e22) = (
-                ld!(&c[coef::E11]),
-                ld!(&c[coef::E12]),
-                ld!(&c[coef::E21]),
-                ld!(&c[coef::E22]),
-            );
-            let (g0q, g0v, g1q, g1v) = (
-                ld!(&c[coef::G0Q]),
-                ld!(&c[coef::G0V]),
-                ld!(&c[coef::G1Q]),
-                ld!(&c[coef::G1V]),
-            );
-            // The two acceleration coefficients only where there are acceleration rows.
-            let (tzw, w2) = if NA > 0 {
-                (ld!(&c[coef::TWO_ZETA_OMEGA]), ld!(&c[coef::OMEGA_SQ]))
-            } else {
-                (V::zero(), V::zero())
+    for h in 0..L / H {
+        let c: [&[[T; L]]; G] = std::array::from_fn(|i| &t.coef[(g0 + i) * N_COEF..]);
+        let sh: [&[[T; L]]; G] = std::array::from_fn(|i| &t.shapes[(g0 + i) * rows..]);
+        macro_rules! ld {
+            ($a:expr) => {
+                load_part::<T, L, H, V>($a, h)
             };
-            let phi_in: [V; M] = std::array::from_fn(|j| ld!(&sh[j]));
-            let phi_d: [V; ND] = std::array::from_fn(|r| ld!(&sh[M + r]));
-            let phi_v: [V; NV] = std::array::from_fn(|r| ld!(&sh[M + ND + r]));
-            let phi_a: [V; NA] = std::array::from_fn(|r| ld!(&sh[M + ND + NV + r]));
-            let (mut q, mut v) = (ld!(&st[0]), ld!(&st[1]));
-            let mut f0 = force_fixed::<T, H, V, M>(&phi_in, u);
-            for k in 0..steps {
-                let f1 = force_fixed::<T, H, V, M>(&phi_in, &u[(k + 1) * M..]);
+        }
+        macro_rules! per_group {
+            ($f:expr) => {
+                std::array::from_fn::<_, G, _>($f)
+            };
+        }
+        {
+            let phi_in: [[V; M]; G] = per_group!(|i| std::array::from_fn(|j| ld!(&sh[i][j])));
+            for (k, fk) in forces.chunks_exact_mut(G).enumerate() {
+                for i in 0..G {
+                    fk[i] = force_fixed::<T, H, V, M>(&phi_in[i], &t.u[k * M..]);
+                }
+            }
+        }
+        let e11: [V; G] = per_group!(|i| ld!(&c[i][coef::E11]));
+        let e12: [V; G] = per_group!(|i| ld!(&c[i][coef::E12]));
+        let e21: [V; G] = per_group!(|i| ld!(&c[i][coef::E21]));
+        let e22: [V; G] = per_group!(|i| ld!(&c[i][coef::E22]));
+        let g0q: [V; G] = per_group!(|i| ld!(&c[i][coef::G0Q]));
+        let g0v: [V; G] = per_group!(|i| ld!(&c[i][coef::G0V]));
+        let g1q: [V; G] = per_group!(|i| ld!(&c[i][coef::G1Q]));
+        let g1v: [V; G] = per_group!(|i| ld!(&c[i][coef::G1V]));
+        // The two acceleration coefficients only where there are acceleration rows.
+        let tzw: [V; G] = per_group!(|i| match NA {
+            0 => V::zero(),
+            _ => ld!(&c[i][coef::TWO_ZETA_OMEGA]),
+        });
+        let w2: [V; G] = per_group!(|i| match NA {
+            0 => V::zero(),
+            _ => ld!(&c[i][coef::OMEGA_SQ]),
+        });
+        let phi_d: [[V; ND]; G] = per_group!(|i| std::array::from_fn(|r| ld!(&sh[i][M + r])));
+        let phi_v: [[V; NV]; G] = per_group!(|i| std::array::from_fn(|r| ld!(&sh[i][M + ND + r])));
+        let phi_a: [[V; NA]; G] =
+            per_group!(|i| std::array::from_fn(|r| ld!(&sh[i][M + ND + NV + r])));
+        let mut q: [V; G] = per_group!(|i| ld!(&state[2 * (g0 + i)]));
+        let mut v: [V; G] = per_group!(|i| ld!(&state[2 * (g0 + i) + 1]));
+        for k in 0..steps {
+            let mut a = [V::zero(); G];
+            for i in 0..G {
+                let (f0, f1) = (forces[k * G + i], forces[(k + 1) * G + i]);
                 // Exact update in increment form: x += E x + G0 f0 + G1 f1 (as in `tile`).
-                let dq = V::fma(e11, q, V::fma(e12, v, V::fma(g0q, f0, V::mul(g1q, f1))));
-                let dv = V::fma(e21, q, V::fma(e22, v, V::fma(g0v, f0, V::mul(g1v, f1))));
-                q = V::add(q, dq);
-                v = V::add(v, dv);
-                let y = &mut yacc[k * p..(k + 1) * p];
-                let (yd, rest) = y.split_at_mut(ND);
-                let (yv, ya) = rest.split_at_mut(NV);
-                accumulate_part::<T, L, H, V, ND>(yd, &phi_d, q, h);
-                accumulate_part::<T, L, H, V, NV>(yv, &phi_v, v, h);
+                let dq = V::fma(
+                    e11[i],
+                    q[i],
+                    V::fma(e12[i], v[i], V::fma(g0q[i], f0, V::mul(g1q[i], f1))),
+                );
+                let dv = V::fma(
+                    e21[i],
+                    q[i],
+                    V::fma(e22[i], v[i], V::fma(g0v[i], f0, V::mul(g1v[i], f1))),
+                );
+                q[i] = V::add(q[i], dq);
+                v[i] = V::add(v[i], dv);
                 if NA > 0 {
                     // q'' = f1 - 2 zeta omega q' - omega^2 q, as in `tile`.
-                    let a = V::fma(w2, q, V::fma(tzw, v, f1));
-                    accumulate_part::<T, L, H, V, NA>(ya, &phi_a, a, h);
+                    a[i] = V::fma(w2[i], q[i], V::fma(tzw[i], v[i], f1));
                 }
-                f0 = f1;
             }
-            q.store(part_mut::<T, L, H>(&mut st[0], h));
-            v.store(part_mut::<T, L, H>(&mut st[1], h));
+            let y = &mut yacc[k * p..(k + 1) * p];
+            let (yd, rest) = y.split_at_mut(ND);
+            let (yv, ya) = rest.split_at_mut(NV);
+            accumulate_parts::<T, L, H, V, ND, G>(yd, &phi_d, &q, h);
+            accumulate_parts::<T, L, H, V, NV, G>(yv, &phi_v, &v, h);
+            if NA > 0 {
+                accumulate_parts::<T, L, H, V, NA, G>(ya, &phi_a, &a, h);
+            }
+        }
+        for i in 0..G {
+            q[i].store(part_mut::<T, L, H>(&mut state[2 * (g0 + i)], h));
+            v[i].store(part_mut::<T, L, H>(&mut state[2 * (g0 + i) + 1], h));
         }
     }
 }

@@ -625,7 +625,9 @@ impl Study {
             .collect()
     }
 
-    /// The LOS samples of a truth chunk that lie in the record, into the meters.
+    /// The LOS samples of a truth chunk that lie in the record, into the meters: in
+    /// parallel over cases (each meter gets its own samples in order on one thread, so
+    /// the results do not depend on the threads).
     fn meter_chunk(
         &self,
         truth: &TruthStage,
@@ -634,9 +636,10 @@ impl Study {
         k: usize,
         out: &[f64],
     ) {
+        use rayon::prelude::*;
         let p = truth.map.len();
         let los = truth.map.range(truth::Out::Los);
-        for (c, mc) in meters.iter_mut().enumerate() {
+        meters.par_iter_mut().enumerate().for_each(|(c, mc)| {
             for s in 0..k {
                 if step0 + s + 1 < self.settle_steps {
                     continue;
@@ -646,7 +649,7 @@ impl Study {
                     mt.push(row[los.start + a]);
                 }
             }
-        }
+        });
     }
 
     /// The history row at t = 0 when the record starts there: the structure at rest, the
