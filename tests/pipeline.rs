@@ -253,3 +253,41 @@ fn scenario_export_refuses_a_scenario_without_acs() {
     assert!(err.contains("acs.enabled"), "{err}");
     assert!(!out.exists());
 }
+
+/// The pipeline's results do not depend on the threads around it: the jitter meters of a
+/// truth chunk are fed in parallel over cases (each meter its own samples, in order), and
+/// the cpu-simd backend's sums are fixed by its layout. MODIS-T on the EOS model, 4 s, an
+/// uncompensated and two MMC cases (one with a predictor frequency error), run in rayon pools
+/// of 1 and 3 threads: every jitter figure equal, bit for bit.
+#[test]
+fn pipeline_jitter_is_the_same_for_any_thread_count() {
+    let path = eos_dir().join("modis_t.toml");
+    let mut sc = Scenario::read(&path).unwrap();
+    sc.duration = 4.0;
+    let (study, case) = from_scenario(&sc, &path).unwrap();
+    let mut off = case.clone();
+    off.predictor_frequency_factor = off
+        .predictor_modes
+        .iter()
+        .map(|&m| (m, 1.05))
+        .collect::<BTreeMap<_, _>>();
+    let cases = [CaseSpec::uncompensated(), case, off];
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let backend = mmcsim::backend::CpuBackend::new(mmcsim::backend::Precision::F64, None);
+        pool.install(|| study.run(&backend, &cases, None).unwrap())
+    };
+    let (one, three) = (run(1), run(3));
+    let bits = |o: &[mmcsim::mmc::pipeline::CaseOutcome]| -> Vec<u64> {
+        o.iter()
+            .flat_map(|c| c.jitter.iter().flatten())
+            .flat_map(|w| [w.peak_to_peak.to_bits(), w.rms.to_bits()])
+            .collect()
+    };
+    assert!(one[0].jitter[0][0].peak_to_peak > 0.0);
+    assert_ne!(bits(&one[..1]), bits(&one[1..2]), "the cases must differ");
+    assert_eq!(bits(&one), bits(&three));
+}

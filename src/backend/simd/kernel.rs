@@ -243,9 +243,9 @@ fn accumulate_parts<
 /// Why: a group's state update is a chain of dependent FMAs (`v -> q -> v`, about 11
 /// cycles a step at 4-cycle FMA latency) against about 10 cycles of FMA throughput for the
 /// whole step: one group alone leaves the FMA pipes idle while the chain drains, two
-/// interleave. Measured on AMD EPYC (Zen 3, AVX2): 1.1-1.4x (f64) and 1.4-1.7x (f32) on the
-/// bench shape, 1.2-1.4x (f64) and 1.5-1.8x (f32) on the truth shape, with the forces first
-/// (see [`tile_fixed`]); three gained nothing more (register spills).
+/// interleave. Measured on AMD EPYC (Zen 3 class, AVX2), with the forces first (see
+/// [`tile_fixed`]): 1.1x (f64) and 1.2-1.4x (f32) on the bench shape, 1.3-1.4x (f64) and 1.5x
+/// (f32) on the truth shape (docs/benchmarks.md, issue 12); three groups gained nothing more.
 pub const INTERLEAVE: usize = 2;
 
 /// [`tile`] for exactly `M` inputs and `ND`, `NV`, `NA` displacement, velocity and
