@@ -256,14 +256,15 @@ fn scenario_export_refuses_a_scenario_without_acs() {
 
 /// The pipeline's results do not depend on the threads around it: the jitter meters of a
 /// truth chunk are fed in parallel over cases (each meter its own samples, in order), and
-/// the cpu-simd backend's sums are fixed by its layout. MODIS-T on the EOS model, 4 s, an
+/// the cpu-simd backend's sums are fixed by its layout. MODIS-T on the EOS model, 60 s, an
 /// uncompensated and two MMC cases (one with a predictor frequency error), run in rayon pools
 /// of 1 and 3 threads: every jitter figure equal, bit for bit.
 #[test]
 fn pipeline_jitter_is_the_same_for_any_thread_count() {
     let path = eos_dir().join("modis_t.toml");
     let mut sc = Scenario::read(&path).unwrap();
-    sc.duration = 4.0;
+    sc.duration = 60.0;
+    sc.windows = vec![1.0, 9.0];
     let (study, case) = from_scenario(&sc, &path).unwrap();
     let mut off = case.clone();
     off.predictor_frequency_factor = off
