@@ -39,6 +39,10 @@ pub enum Error {
     /// A numerical failure that is not the user's input (should not happen; reported, not panicked).
     #[error("numerical failure: {0}")]
     Numerical(String),
+    /// The computation was stopped at the caller's request ([`crate::progress::Progress::check`]
+    /// said so: Ctrl-C in the Python module). A study's finished chunks are kept (resumable).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl Error {
@@ -63,10 +67,12 @@ impl Error {
         }
     }
 
-    /// The process exit status this error maps to: 2 for anything the user can fix, 1 otherwise.
+    /// The process exit status this error maps to: 2 for anything the user can fix, 130 for an
+    /// interruption (the shells' status for SIGINT), 1 otherwise.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } | Error::Io { .. } | Error::GpuUnavailable(_) => 2,
+            Error::Interrupted => 130,
             Error::Gpu(_) | Error::Numerical(_) => 1,
         }
     }

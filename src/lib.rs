@@ -13,6 +13,8 @@
 //! * [`jitter`]: sliding-window peak-to-peak jitter and windowed RMS, streaming, in bounded memory.
 //! * [`sim`]: drivers that run a batch over an input record (or a chunk at a time) and stream
 //!   outputs to sinks.
+//! * [`simulate`]: one model driven open loop by sampled inputs (`mmcsim simulate`, Python's
+//!   `simulate`).
 //! * [`mmc`]: the Mirror Motion Compensation pipeline ([`mmc::pipeline`]: predictor, command,
 //!   lag, truth and jitter stages streamed in lockstep), the report reproduction.
 //! * [`scenario`]: scenario files (one MMC study case, or the base of a sweep).
@@ -37,6 +39,7 @@ pub mod model;
 pub mod progress;
 pub mod scenario;
 pub mod sim;
+pub mod simulate;
 pub mod study;
 pub mod validate;
 

@@ -1,7 +1,8 @@
 //! Progress reporting as an interface: long library computations (a study's batches) report
 //! how far they are through [`Progress`], and whoever runs them decides what that looks like.
 //! The command line draws a bar (`cli::progress`, with indicatif); library users and tests get
-//! nothing by default ([`NoProgress`], [`Reporter::none`]).
+//! nothing by default ([`NoProgress`], [`Reporter::none`]). A report can also stop the
+//! computation it follows ([`Progress::check`]): the Python module turns Ctrl-C into that.
 
 use std::sync::Arc;
 
@@ -12,6 +13,12 @@ pub trait Progress {
     fn set(&self, done: u64);
     /// The computation has ended; the report may clear itself.
     fn finish(&self);
+    /// Called after each [`set`](Self::set): an error stops the computation, which returns it
+    /// ([`Error::Interrupted`](crate::Error::Interrupted) when the user asked to stop). The
+    /// default never stops.
+    fn check(&self) -> crate::Result<()> {
+        Ok(())
+    }
 }
 
 /// A report that shows nothing.

@@ -199,7 +199,14 @@ impl Scenario {
     /// Reads a scenario file (parse and field-level checks; the model is checked by the pipeline).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let s: Scenario = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+        Self::from_text(&text, path)
+    }
+
+    /// Parses and checks a scenario's TOML text as if read from `path` (which names it in
+    /// errors; relative paths in it resolve against its folder): what the Python module's
+    /// dictionaries go through.
+    pub fn from_text(text: &str, path: &Path) -> Result<Self> {
+        let s: Scenario = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         s.validate(path)?;
         Ok(s)
     }

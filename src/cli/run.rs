@@ -8,13 +8,12 @@ use crate::backend::{Backend, Precision};
 use crate::error::{Error, Result};
 use crate::io::atomic::{write_atomic, AtomicFile};
 use crate::io::plot::{line_plot, Series};
-use crate::jitter::WindowJitter;
 use crate::mmc::pipeline::{
-    from_scenario, predictor_backend_for, CaseHistory, CaseOutcome, CaseSpec, HistorySink,
-    StageBackends,
+    from_scenario, jitter_json, jitter_table, predictor_backend_for, run_cases, CaseHistory, CaseOutcome,
+    HistorySink, StageBackends,
 };
 use crate::progress::Progress as _;
-use crate::scenario::{Compensation, Scenario};
+use crate::scenario::Scenario;
 
 /// Backend options shared by every command that integrates.
 #[derive(Debug, Clone, clap::Args)]
@@ -92,10 +91,7 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let sc = Scenario::read(&a.scenario)?;
     let (study, case) = from_scenario(&sc, &a.scenario)?;
     let backends = a.backend.open_stages()?;
-    let mut cases = vec![CaseSpec::uncompensated()];
-    if case.compensation != Compensation::None {
-        cases.push(case.clone());
-    }
+    let cases = run_cases(&case);
     std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
     let t0 = std::time::Instant::now();
     let rows = (study.steps - study.settle_steps) / a.history_every + 1;
@@ -105,7 +101,10 @@ pub fn run(a: &RunArgs) -> Result<()> {
         backends.stages(),
         &cases,
         Some((a.history_every, &mut sink as &mut dyn HistorySink)),
-        &mut |done| bar.set(done as u64),
+        &mut |done| {
+            bar.set(done as u64);
+            Ok(())
+        },
     )?;
     bar.finish();
     let plots = sink.commit()?;
@@ -121,21 +120,12 @@ pub fn run(a: &RunArgs) -> Result<()> {
     let axes = &study.rows.axis_names;
     let table = jitter_table(&study.name, axes, &outcomes);
     write_atomic(&a.out.join("jitter.txt"), table.as_bytes())?;
-    let json = serde_json::json!({
-        "scenario": a.scenario.display().to_string(),
-        "name": study.name,
-        "dt_s": study.dt,
-        "duration_s": study.steps as f64 * study.dt,
-        "backend": backends.truth.info(),
-        "unit": "arcsec",
-        "axes": axes.iter().enumerate().map(|(i, name)| {
-            serde_json::json!({
-                "output": name,
-                "uncompensated": outcomes[0].jitter[i],
-                "compensated": outcomes.get(1).map(|o| o.jitter[i].clone()),
-            })
-        }).collect::<Vec<_>>(),
-    });
+    let json = jitter_json(
+        &a.scenario.display().to_string(),
+        &study,
+        &backends.truth.info(),
+        &outcomes,
+    );
     write_atomic(
         &a.out.join("jitter.json"),
         serde_json::to_string_pretty(&json)
@@ -224,31 +214,6 @@ impl HistorySink for CsvHistory {
         self.row += 1;
         Ok(())
     }
-}
-
-/// The jitter table in the report's layout (arcsec).
-pub fn jitter_table(name: &str, axes: &[String], outcomes: &[CaseOutcome]) -> String {
-    let mut s = format!("{name}\nJITTER IN ARC SECONDS (sliding-window peak-to-peak)\n");
-    for (i, axis) in axes.iter().enumerate() {
-        let ws: Vec<f64> = outcomes[0].jitter[i].iter().map(|w| w.window_s).collect();
-        s += &format!("{axis:<24}");
-        for w in &ws {
-            s += &format!("{:>11}", format!("{w} s"));
-        }
-        s += "\n";
-        let row = |label: &str, j: &[WindowJitter]| {
-            let mut r = format!("  {label:<22}");
-            for w in j {
-                r += &format!("{:>11.4}", w.peak_to_peak);
-            }
-            r + "\n"
-        };
-        s += &row("uncompensated", &outcomes[0].jitter[i]);
-        if let Some(o) = outcomes.get(1) {
-            s += &row("compensated", &o.jitter[i]);
-        }
-    }
-    s
 }
 
 fn write_figures(dir: &Path, name: &str, outcomes: &[CaseOutcome]) -> Result<()> {

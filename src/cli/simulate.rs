@@ -1,18 +1,16 @@
 //! `mmcsim simulate`: one model, inputs from CSV, outputs to CSV and jitter to JSON.
 
-use crate::model::row_major;
 use crate::model::truncation::truncate;
 use std::io::Write;
 use std::path::PathBuf;
 
-use crate::backend::{BatchSpec, Quantity, Shapes};
 use crate::discretize::Hold;
 use crate::error::{Error, Result};
 use crate::io::atomic::{write_atomic, AtomicFile};
 use crate::io::inputs_csv::InputTable;
 use crate::io::model_files::load_model;
 use crate::jitter::{JitterMeter, DEFAULT_WINDOWS_S};
-use crate::sim::run_open_loop;
+use crate::simulate::{check_dt, check_outputs, OpenLoop};
 use crate::ARCSEC_PER_RAD;
 
 /// Arguments of `mmcsim simulate`.
@@ -55,16 +53,8 @@ pub enum HoldArg {
     Zoh,
 }
 
-/// Steps per chunk handed to the backend.
-const CHUNK: usize = 4096;
-
 pub fn run(a: &SimulateArgs) -> Result<()> {
-    if !(a.dt.is_finite() && a.dt > 0.0) {
-        return Err(Error::input(
-            "--dt",
-            format!("must be a positive number of seconds, got {}", a.dt),
-        ));
-    }
+    check_dt(a.dt, "--dt")?;
     let loaded = load_model(&a.model)?;
     let truncated = match a.truncate_above {
         Some(hz) => Some(truncate(&loaded.model, hz, "--truncate-above")?),
@@ -72,25 +62,15 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     };
     // The model the integrator advances: the kept modes when truncating.
     let model = truncated.as_ref().map_or(&loaded.model, |t| &t.model);
-    if model.outputs.is_empty() {
-        return Err(Error::input(
-            loaded.path.display().to_string(),
-            "the model has no output DOFs to simulate",
-        ));
-    }
+    let model_place = loaded.path.display().to_string();
+    check_outputs(model, &model_place)?;
     let table = InputTable::read(&a.inputs, model)?;
-    let steps = table.steps(a.dt);
-    if steps == 0 {
-        return Err(Error::input(
-            "--dt",
-            format!(
-                "{} s is longer than the input record ({} s)",
-                a.dt,
-                table.t[table.t.len() - 1] - table.t[0]
-            ),
-        ));
-    }
-    let n = model.n_modes();
+    let t0 = table.t[0];
+    let hold = match a.hold {
+        HoldArg::Foh => Hold::FirstOrder,
+        HoldArg::Zoh => Hold::Zero,
+    };
+    let run = OpenLoop::new(model, vec![table], a.dt, hold, None, (&model_place, "--dt"))?;
     let (m, p) = (model.inputs.len(), model.outputs.len());
     let mut meters = Vec::with_capacity(p);
     for _ in 0..p {
@@ -99,23 +79,8 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
                 .map_err(|e| Error::input("--windows", e.to_string()))?,
         );
     }
-    let spec = BatchSpec {
-        dt: a.dt,
-        hold: match a.hold {
-            HoldArg::Foh => Hold::FirstOrder,
-            HoldArg::Zoh => Hold::Zero,
-        },
-        n_cases: 1,
-        n_modes: n,
-        n_inputs: m,
-        omega: model.omega.clone(),
-        zeta: model.zeta.clone(),
-        phi_in: Shapes::Shared(row_major(&model.phi_in)),
-        phi_out: Shapes::Shared(row_major(&model.phi_out)),
-        quantities: vec![Quantity::Displacement; p],
-    };
     let backend = a.backend.open()?;
-    let mut batch = backend.create_batch(&spec)?;
+    let mut batch = backend.create_batch(&run.spec)?;
     for note in batch.notes() {
         eprintln!("mmcsim: {note}");
     }
@@ -129,14 +94,14 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     }
     writeln!(csv).map_err(io)?;
     // The initial state is zero: the first sample of every output is 0.
-    write!(csv, "{}", table.t[0]).map_err(io)?;
+    write!(csv, "{t0}").map_err(io)?;
     for meter in meters.iter_mut() {
         meter.push(0.0);
         write!(csv, ",0").map_err(io)?;
     }
     writeln!(csv).map_err(io)?;
-    let t0 = table.t[0];
     let dt = a.dt;
+    let steps = run.steps;
     if let Some(t) = &truncated {
         println!(
             "APPROXIMATION: {} of {} modes integrated (<= {} Hz), the other {} as a static correction",
@@ -146,36 +111,25 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
             loaded.model.n_modes() - t.kept.len()
         );
     }
-    // The inputs of the current chunk, kept for the static correction (`[k + 1][m]`).
-    let chunk_inputs = std::cell::RefCell::new(Vec::new());
     // The input the step ends on: the end sample (FOH) or the held start sample (ZOH).
     let end_row = match a.hold {
         HoldArg::Foh => 1,
         HoldArg::Zoh => 0,
     };
-    let progress: &dyn crate::progress::Progress =
-        &crate::cli::progress::Bar::new(steps as u64, "steps");
+    let progress = crate::cli::progress::Bar::new(steps as u64, "steps");
     let mut corrected = vec![0.0; p];
-    run_open_loop(
+    run.run(
         batch.as_mut(),
-        steps,
-        CHUNK,
-        |step0, k, buf| {
-            table.fill_chunk(dt, step0, k, m, buf);
-            if truncated.is_some() {
-                chunk_inputs.replace(buf.to_vec());
-            }
-        },
-        &mut |step0: usize, k: usize, out: &[f64]| -> Result<()> {
+        &progress,
+        &mut |step0: usize, k: usize, u: &[f64], out: &[f64]| -> Result<()> {
             for s in 0..k {
                 let mut row = &out[s * p..(s + 1) * p];
                 if let Some(t) = &truncated {
                     corrected.copy_from_slice(row);
-                    let u = chunk_inputs.borrow();
                     t.correct(&u[(s + end_row) * m..(s + end_row + 1) * m], &mut corrected);
                     row = &corrected;
                 }
-                write!(csv, "{}", t0 + (step0 + s + 1) as f64 * dt).map_err(io)?;
+                write!(csv, "{}", run.time(step0 + s + 1)).map_err(io)?;
                 for (c, &y) in row.iter().enumerate() {
                     meters[c].push(y);
                     write!(csv, ",{y:e}").map_err(io)?;
@@ -184,9 +138,7 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
             }
             Ok(())
         },
-        |done| progress.set(done as u64),
     )?;
-    progress.finish();
     csv.commit()?;
     let mut per_output = serde_json::Map::new();
     for (d, meter) in model.outputs.iter().zip(&meters) {

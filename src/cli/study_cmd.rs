@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use crate::error::{Error, Result};
-use crate::study::{merge, run_study, Plan, Requirement, RunOptions, Shard};
+use crate::study::{merge, run_study, Plan, Requirement, RunOptions};
 
 use super::run::BackendArgs;
 
@@ -50,42 +50,21 @@ pub struct MergeArgs {
     pub require: Vec<String>,
 }
 
-fn requirements(texts: &[String]) -> Result<Vec<Requirement>> {
-    texts.iter().map(|t| Requirement::parse(t)).collect()
-}
-
 /// `mmcsim study`.
 pub fn study(a: &StudyArgs) -> Result<()> {
-    if a.batch == Some(0) {
-        return Err(Error::input("--batch", "must be at least 1"));
-    }
-    let memory_bytes = match a.memory_gb {
-        Some(g) if !(g.is_finite() && g > 0.0) => {
-            return Err(Error::input("--memory-gb", format!("must be > 0, got {g}")))
-        }
-        Some(g) => Some((g * (1u64 << 30) as f64) as u64),
-        None => None,
-    };
-    let shard = match &a.shard {
-        Some(s) => Shard::parse(s)?,
-        None => Shard::default(),
-    };
-    let reqs = requirements(&a.require)?;
+    let mut opts = RunOptions::from_args(
+        &a.out,
+        a.shard.as_deref(),
+        a.resume,
+        a.batch,
+        a.memory_gb,
+        &a.require,
+    )?;
     let plan = Plan::load(&a.study)?;
-    let spec = crate::study::runner::summary_spec(&plan);
-    for r in &reqs {
-        r.columns(&spec)?;
-    }
+    opts.check_requirements(&plan)?;
     let backends = a.backend.open_stages()?;
-    let opts = RunOptions {
-        out: a.out.clone(),
-        shard,
-        resume: a.resume,
-        batch: a.batch,
-        memory_bytes,
-        requirements: reqs,
-        progress: super::progress::reporter(),
-    };
+    opts.progress = super::progress::reporter();
+    let shard = opts.shard;
     let range = shard.range(plan.n_cases);
     eprintln!(
         "study: {} ({} cases; shard {}/{}: cases {}..{}; definition sha256 {})",
@@ -115,7 +94,7 @@ pub fn study(a: &StudyArgs) -> Result<()> {
 
 /// `mmcsim merge`.
 pub fn merge_cmd(a: &MergeArgs) -> Result<()> {
-    let reqs = requirements(&a.require)?;
+    let reqs = Requirement::parse_all(&a.require)?;
     let m = merge(&a.dirs, &a.out, &reqs)?;
     eprintln!(
         "merged {} shard(s): {} cases of {}; wrote {}",

@@ -105,6 +105,45 @@ impl InputTable {
         })
     }
 
+    /// A table from arrays: sample times `t` and `columns[k] = (input row, values)`, checked as
+    /// [`read`](Self::read) checks a file (finite values, strictly increasing times, at least
+    /// two samples, one column per input row); `place` names the arrays in errors.
+    pub fn from_columns(t: Vec<f64>, columns: Vec<(usize, Vec<f64>)>, place: &str) -> Result<Self> {
+        let bad = |field: &str, what: String| Error::input(format!("{place}: {field}"), what);
+        if t.len() < 2 {
+            return Err(bad("t", "needs at least two samples".into()));
+        }
+        if let Some(i) = t.iter().position(|v| !v.is_finite()) {
+            return Err(bad("t", format!("sample {i} is {}", t[i])));
+        }
+        if let Some(i) = (1..t.len()).find(|&i| t[i] <= t[i - 1]) {
+            return Err(bad(
+                "t",
+                format!(
+                    "must increase strictly: sample {i} ({}) follows {}",
+                    t[i],
+                    t[i - 1]
+                ),
+            ));
+        }
+        for (row, v) in &columns {
+            if v.len() != t.len() {
+                return Err(bad(
+                    "u",
+                    format!(
+                        "input {row} has {} samples, t has {}",
+                        v.len(),
+                        t.len()
+                    ),
+                ));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(bad("u", format!("input {row} sample {i} is {}", v[i])));
+            }
+        }
+        Ok(InputTable { t, columns })
+    }
+
     /// Number of whole steps of `dt` from the first to the last sample time.
     pub fn steps(&self, dt: f64) -> usize {
         let span = self.t[self.t.len() - 1] - self.t[0];

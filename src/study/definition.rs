@@ -1156,7 +1156,13 @@ impl Plan {
     /// and its hash.
     pub fn load(path: &Path) -> Result<Plan> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let file: StudyFile = toml::from_str(&text).map_err(|e| toml_error(path, &text, &e))?;
+        Self::from_text(&text, path)
+    }
+
+    /// Resolves a study file's TOML text as if read from `path` (which names it in errors;
+    /// relative paths in it resolve against its folder), as [`load`](Self::load) does.
+    pub fn from_text(text: &str, path: &Path) -> Result<Plan> {
+        let file: StudyFile = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         let place = path.display().to_string();
         let (scenario, scenario_path) = base_scenario(&file, path, &place)?;
         let s = &file.study;

@@ -134,6 +134,53 @@ pub struct RunOptions {
     pub progress: crate::progress::Reporter,
 }
 
+impl RunOptions {
+    /// Options from `mmcsim study`'s arguments (the Python module's `study` takes the same):
+    /// the output directory, `k/K` shard, resume, the largest batch (>= 1), the memory in GiB
+    /// (> 0) and the requirement texts. Progress reports nothing until set.
+    pub fn from_args(
+        out: &Path,
+        shard: Option<&str>,
+        resume: bool,
+        batch: Option<usize>,
+        memory_gb: Option<f64>,
+        require: &[String],
+    ) -> Result<RunOptions> {
+        if batch == Some(0) {
+            return Err(Error::input("--batch", "must be at least 1"));
+        }
+        let memory_bytes = match memory_gb {
+            Some(g) if !(g.is_finite() && g > 0.0) => {
+                return Err(Error::input("--memory-gb", format!("must be > 0, got {g}")))
+            }
+            Some(g) => Some((g * (1u64 << 30) as f64) as u64),
+            None => None,
+        };
+        let shard = match shard {
+            Some(s) => Shard::parse(s)?,
+            None => Shard::default(),
+        };
+        Ok(RunOptions {
+            out: out.to_path_buf(),
+            shard,
+            resume,
+            batch,
+            memory_bytes,
+            requirements: Requirement::parse_all(require)?,
+            progress: crate::progress::Reporter::none(),
+        })
+    }
+
+    /// Checks that every requirement names columns `plan` has.
+    pub fn check_requirements(&self, plan: &Plan) -> Result<()> {
+        let spec = summary_spec(plan);
+        for r in &self.requirements {
+            r.columns(&spec)?;
+        }
+        Ok(())
+    }
+}
+
 /// What a run did.
 #[derive(Debug, Clone)]
 pub struct RunReport {
@@ -250,7 +297,7 @@ fn run_batch(
     backend: StageBackends<'_>,
     cases: &[CaseInstance],
     cache: &mut Cache,
-    progress: &mut dyn FnMut(usize),
+    progress: &mut dyn FnMut(usize) -> Result<()>,
 ) -> Result<Vec<Vec<String>>> {
     let mut groups: BTreeMap<Vec<u64>, Vec<usize>> = BTreeMap::new();
     for (i, c) in cases.iter().enumerate() {
@@ -640,10 +687,12 @@ fn run_pending(
             let e = (s + batch as u64).min(r.end);
             let cases = (s..e).map(|i| plan.case(i)).collect::<Result<Vec<_>>>()?;
             let steps = plan.base.steps.max(1) as u64;
-            let mut tick = |done: usize| {
-                if let Some(p) = &progress {
+            let mut tick = |done: usize| match &progress {
+                Some(p) => {
                     p.set(finished + (e - s) * (done as u64).min(steps) / steps);
+                    p.check()
                 }
+                None => Ok(()),
             };
             let rows = run_batch(plan, backend, &cases, &mut cache, &mut tick)?;
             let path = opts.out.join("chunks").join(chunk_name(s, e - 1));

@@ -89,6 +89,11 @@ pub struct Requirement {
 }
 
 impl Requirement {
+    /// Parses every text of `--require` (or the Python module's `require`), in order.
+    pub fn parse_all(texts: &[String]) -> Result<Vec<Requirement>> {
+        texts.iter().map(|t| Requirement::parse(t)).collect()
+    }
+
     /// Parses `OUTPUT@WINDOW<LIMIT` (`ceres_los_roll@1<0.1`, `@1s<0.1`).
     pub fn parse(text: &str) -> Result<Requirement> {
         let bad = |what: &str| {

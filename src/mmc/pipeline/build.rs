@@ -12,7 +12,8 @@ use crate::model::ModalModel;
 use crate::scenario::{Compensation, Scenario};
 
 use super::rows::{Needs, Rows};
-use super::{predictor_modes, CaseSpec, Study};
+use super::{predictor_modes, CaseOutcome, CaseSpec, Study};
+use crate::jitter::WindowJitter;
 
 /// Streaming chunk without an ACS, s: long enough to amortise the per-chunk work, short
 /// enough to keep the chunk buffers small.
@@ -250,5 +251,66 @@ fn scenario_case(truth: &ModalModel, sc: &Scenario, place: &str) -> Result<CaseS
         truth_frequency_factor: BTreeMap::new(),
         truth_mode_damping: BTreeMap::new(),
         predictor_mode_damping: BTreeMap::new(),
+    })
+}
+
+/// The cases `mmcsim run` (and the Python module's `run_scenario`) runs for a scenario whose
+/// own case is `case`: the uncompensated one, then `case` when it compensates.
+pub fn run_cases(case: &CaseSpec) -> Vec<CaseSpec> {
+    let mut cases = vec![CaseSpec::uncompensated()];
+    if case.compensation != Compensation::None {
+        cases.push(case.clone());
+    }
+    cases
+}
+
+/// The jitter table in the report's layout (arcsec).
+pub fn jitter_table(name: &str, axes: &[String], outcomes: &[CaseOutcome]) -> String {
+    let mut s = format!("{name}\nJITTER IN ARC SECONDS (sliding-window peak-to-peak)\n");
+    for (i, axis) in axes.iter().enumerate() {
+        let ws: Vec<f64> = outcomes[0].jitter[i].iter().map(|w| w.window_s).collect();
+        s += &format!("{axis:<24}");
+        for w in &ws {
+            s += &format!("{:>11}", format!("{w} s"));
+        }
+        s += "\n";
+        let row = |label: &str, j: &[WindowJitter]| {
+            let mut r = format!("  {label:<22}");
+            for w in j {
+                r += &format!("{:>11.4}", w.peak_to_peak);
+            }
+            r + "\n"
+        };
+        s += &row("uncompensated", &outcomes[0].jitter[i]);
+        if let Some(o) = outcomes.get(1) {
+            s += &row("compensated", &o.jitter[i]);
+        }
+    }
+    s
+}
+
+/// `jitter.json` of `mmcsim run` (and the Python module's `run_scenario`): the scenario, the
+/// record, the backend and every axis's uncompensated and compensated jitter (arcsec).
+pub fn jitter_json(
+    scenario: &str,
+    study: &Study,
+    backend: &crate::backend::BackendInfo,
+    outcomes: &[CaseOutcome],
+) -> serde_json::Value {
+    let axes = &study.rows.axis_names;
+    serde_json::json!({
+        "scenario": scenario,
+        "name": study.name,
+        "dt_s": study.dt,
+        "duration_s": study.steps as f64 * study.dt,
+        "backend": backend,
+        "unit": "arcsec",
+        "axes": axes.iter().enumerate().map(|(i, name)| {
+            serde_json::json!({
+                "output": name,
+                "uncompensated": outcomes[0].jitter[i],
+                "compensated": outcomes.get(1).map(|o| o.jitter[i].clone()),
+            })
+        }).collect::<Vec<_>>(),
     })
 }

@@ -49,7 +49,7 @@ use crate::model::{row_major, ModalModel, ModeSelection};
 use crate::scenario::{Compensation, FrequencyError};
 use crate::ARCSEC_PER_RAD;
 
-pub use build::from_scenario;
+pub use build::{from_scenario, jitter_json, jitter_table, run_cases};
 pub use history::{CaseHistory, HistoryCollector, HistorySink};
 pub use rows::{Needs, OutputMap, Rows};
 
@@ -443,7 +443,7 @@ impl Study {
         let sink = history_every
             .zip(collector.as_mut())
             .map(|(every, c)| (every, c as &mut dyn HistorySink));
-        let jitter = self.run_streaming(backends, cases, sink, &mut |_| {})?;
+        let jitter = self.run_streaming(backends, cases, sink, &mut |_| Ok(()))?;
         let mut histories = collector.map(|c| c.cases.into_iter());
         Ok(jitter
             .into_iter()
@@ -456,13 +456,14 @@ impl Study {
 
     /// Runs every case in lockstep (module docs) and returns the jitter of each case,
     /// `[case][axis][window]` (arcsec); history rows every `every` steps go to the sink if
-    /// one is given, and `progress(steps_done)` is called after every chunk.
+    /// one is given, and `progress(steps_done)` is called after every chunk (an error it returns
+    /// stops the run and is returned: an interruption).
     pub fn run_streaming(
         &self,
         backends: StageBackends<'_>,
         cases: &[CaseSpec],
         mut history: Option<(usize, &mut dyn HistorySink)>,
-        progress: &mut dyn FnMut(usize),
+        progress: &mut dyn FnMut(usize) -> Result<()>,
     ) -> Result<Vec<Vec<Vec<WindowJitter>>>> {
         for case in cases {
             self.check_supported(case)?;
@@ -506,7 +507,7 @@ impl Study {
             for f in ff.iter_mut().flatten() {
                 f.drop_before(step0 + k);
             }
-            progress(step0 + k);
+            progress(step0 + k)?;
         }
         debug_assert!(finished || predictors.is_empty());
         Ok(meters
