@@ -199,13 +199,12 @@ impl Scenario {
     /// Reads a scenario file (parse and field-level checks; the model is checked by the pipeline).
     pub fn read(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        Self::from_text(&text, path)
+        Self::parse(&text, path)
     }
 
-    /// Parses and checks a scenario's TOML text as if read from `path` (which names it in
-    /// errors; relative paths in it resolve against its folder): what the Python module's
-    /// dictionaries go through.
-    pub fn from_text(text: &str, path: &Path) -> Result<Self> {
+    /// Parses and checks the text of a scenario file, as if read from `path` (errors name it):
+    /// [`Scenario::read`] after the file is read.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let s: Scenario = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         s.validate(path)?;
         Ok(s)

@@ -301,7 +301,7 @@ pub fn run_scenario<'py>(
     let (json, table, histories) = py
         .detach(|| -> mmcsim::Result<_> {
             let sc = match &text {
-                Some(t) => Scenario::from_text(t, &path)?,
+                Some(t) => Scenario::parse(t, &path)?,
                 None => Scenario::read(&path)?,
             };
             let (study, case) = from_scenario(&sc, &path)?;
@@ -386,7 +386,7 @@ pub fn study_table(
     opts.progress = reporter(progress, &stop);
     let plan = py
         .detach(|| match &text {
-            Some(t) => Plan::from_text(t, &path),
+            Some(t) => Plan::parse(t, &path),
             None => Plan::load(&path),
         })
         .map_err(to_py)?;

@@ -17,7 +17,7 @@ impl Stop {
     /// The Python exception for the library's `e`: the stored one when `e` is the interruption
     /// it caused (KeyboardInterrupt, or the callback's own exception).
     pub fn error(&self, e: Error) -> PyErr {
-        if matches!(e, Error::Interrupted) {
+        if matches!(e, Error::Interrupted { .. }) {
             if let Some(err) = self.0.lock().expect("stop lock").take() {
                 return err;
             }
@@ -88,7 +88,7 @@ impl Progress for Watch {
 
     fn check(&self) -> mmcsim::Result<()> {
         if self.stop.stopped() {
-            Err(Error::Interrupted)
+            Err(Error::Interrupted { signal: 2 })
         } else {
             Ok(())
         }
