@@ -12,6 +12,8 @@ mod arrays;
 mod errors;
 mod model;
 mod runs;
+mod simulate;
+mod source;
 mod watch;
 
 /// The extension module.
@@ -19,7 +21,7 @@ mod watch;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("MmcError", m.py().get_type::<errors::MmcError>())?;
     m.add_class::<model::Model>()?;
-    m.add_function(wrap_pyfunction!(runs::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(runs::jitter, m)?)?;
     m.add_function(wrap_pyfunction!(runs::run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(runs::study_table, m)?)?;

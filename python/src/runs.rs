@@ -24,6 +24,7 @@ use pyo3::types::PyDict;
 use crate::arrays::{real, real_nd, to_numpy, Real};
 use crate::errors::{arg_error, to_py};
 use crate::model::Model;
+use crate::source::source;
 use crate::watch::{reporter, Stop, Watch};
 
 /// A lowercase option value (`"cpu"`, `"f64"`) as the enum the CLI's option parses to.
@@ -33,7 +34,7 @@ fn option<T: serde::de::DeserializeOwned>(arg: &str, value: &str, allowed: &str)
 }
 
 /// The backend of `backend`/`precision`/`threads`, as `--backend`/`--precision`/`--threads`.
-fn open_backend(
+pub fn open_backend(
     backend: &str,
     precision: &str,
     threads: Option<usize>,
@@ -43,141 +44,6 @@ fn open_backend(
     select_backend(kind, precision, threads)
         .map(|(b, _)| b)
         .map_err(to_py)
-}
-
-/// Per-case `omega`/`zeta` (`[modes]` or `[cases, modes]`): the values `[cases][modes]` and
-/// the number of cases they fix (None: any).
-fn per_case(
-    py: Python<'_>,
-    arg: &str,
-    obj: Option<&Bound<'_, PyAny>>,
-    model_values: &[f64],
-) -> PyResult<(Option<usize>, Option<Real>)> {
-    let Some(obj) = obj else { return Ok((None, None)) };
-    let n = model_values.len();
-    let r = real_nd(py, arg, obj, &[1, 2], "an array [modes] or [cases, modes]")?;
-    if r.shape[r.shape.len() - 1] != n {
-        return Err(arg_error(
-            arg,
-            format!("has shape {:?}, the model has {n} modes", r.shape),
-        ));
-    }
-    let cases = (r.shape.len() == 2).then(|| r.shape[0]);
-    Ok((cases, Some(r)))
-}
-
-/// `values [modes]` or `[cases, modes]` (or the model's) repeated to `[cases][modes]`.
-fn expand(r: Option<Real>, model_values: &[f64], cases: usize) -> Vec<f64> {
-    match r {
-        Some(r) if r.shape.len() == 2 => r.values,
-        Some(r) => r.values.repeat(cases),
-        None => model_values.repeat(cases),
-    }
-}
-
-/// Open-loop simulation (the Python `simulate`): returns `(t_out, y)`.
-#[pyfunction]
-#[pyo3(signature = (model, t, u, dt, backend = "cpu", precision = "f64", hold = "foh", omega = None, zeta = None, threads = None, progress = None))]
-#[allow(clippy::too_many_arguments)]
-pub fn simulate<'py>(
-    py: Python<'py>,
-    model: &Model,
-    t: &Bound<'py, PyAny>,
-    u: &Bound<'py, PyAny>,
-    dt: f64,
-    backend: &str,
-    precision: &str,
-    hold: &str,
-    omega: Option<&Bound<'py, PyAny>>,
-    zeta: Option<&Bound<'py, PyAny>>,
-    threads: Option<usize>,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<(Bound<'py, PyArrayDyn<f64>>, Bound<'py, PyArrayDyn<f64>>)> {
-    let m = &model.inner;
-    let hold = match hold {
-        "foh" => Hold::FirstOrder,
-        "zoh" => Hold::Zero,
-        other => return Err(arg_error("hold", format!("`{other}` is not one of foh, zoh"))),
-    };
-    let t = real_nd(py, "t", t, &[1], "a 1-D array of sample times [samples]")?.values;
-    let u = real_nd(py, "u", u, &[2, 3], "an array [samples, inputs] or [cases, samples, inputs]")?;
-    let (samples, n_in) = (u.shape[u.shape.len() - 2], u.shape[u.shape.len() - 1]);
-    if samples != t.len() || n_in != m.inputs.len() {
-        return Err(arg_error(
-            "u",
-            format!(
-                "has shape {:?}; expected [.., {}, {}] ({} samples of t, {} inputs of model `{}`)",
-                u.shape,
-                t.len(),
-                m.inputs.len(),
-                t.len(),
-                m.inputs.len(),
-                m.name
-            ),
-        ));
-    }
-    let u_cases = (u.shape.len() == 3).then(|| u.shape[0]);
-    let (w_cases, w) = per_case(py, "omega", omega, &m.omega)?;
-    let (z_cases, z) = per_case(py, "zeta", zeta, &m.zeta)?;
-    let fixed: Vec<usize> = [u_cases, w_cases, z_cases].into_iter().flatten().collect();
-    let cases = fixed.first().copied().unwrap_or(1);
-    if fixed.iter().any(|&c| c != cases) {
-        return Err(arg_error(
-            "u/omega/zeta",
-            format!(
-                "disagree on the number of cases (u: {u_cases:?}, omega: {w_cases:?}, zeta: {z_cases:?})"
-            ),
-        ));
-    }
-    let batched = !fixed.is_empty();
-    let modes: Option<PerCaseModes> = (w.is_some() || z.is_some())
-        .then(|| (expand(w, &m.omega, cases), expand(z, &m.zeta, cases)));
-    // One table per case: `[case][sample][input]` read column by column.
-    let per_case_u = samples * n_in;
-    let tables = (0..cases)
-        .map(|c| {
-            let base = if u_cases.is_some() { c * per_case_u } else { 0 };
-            let columns = (0..n_in)
-                .map(|k| {
-                    let col = (0..samples).map(|s| u.values[base + s * n_in + k]).collect();
-                    (k, col)
-                })
-                .collect();
-            InputTable::from_columns(t.clone(), columns, "simulate")
-        })
-        .collect::<mmcsim::Result<Vec<_>>>()
-        .map_err(to_py)?;
-    let run = OpenLoop::new(m, tables, dt, hold, modes, ("model", "dt")).map_err(to_py)?;
-    let p = m.outputs.len();
-    let rows = run.steps + 1;
-    let stop = Stop::default();
-    let y = py
-        .detach(|| -> mmcsim::Result<Vec<f64>> {
-            let backend = match open_backend(backend, precision, threads) {
-                Ok(b) => b,
-                Err(e) => return Err(Error::input("backend", e.to_string())),
-            };
-            let mut batch = backend.create_batch(&run.spec)?;
-            let watch = Watch::new(progress, run.steps as u64, "steps", stop.clone());
-            let mut y = vec![0.0; cases * rows * p];
-            run.run(batch.as_mut(), &watch, &mut |step0, k, _u, out| {
-                for c in 0..cases {
-                    let src = &out[c * k * p..(c + 1) * k * p];
-                    let at = c * rows * p + (step0 + 1) * p;
-                    y[at..at + k * p].copy_from_slice(src);
-                }
-                Ok(())
-            })?;
-            Ok(y)
-        })
-        .map_err(|e| stop.error(e))?;
-    let t_out: Vec<f64> = (0..rows).map(|k| run.time(k)).collect();
-    let shape: Vec<usize> = if batched {
-        vec![cases, rows, p]
-    } else {
-        vec![rows, p]
-    };
-    Ok((to_numpy(py, t_out, &[rows])?, to_numpy(py, y, &shape)?))
 }
 
 /// Sliding-window jitter of `signal [..., samples]` (the Python `jitter`).
@@ -238,34 +104,6 @@ pub fn jitter<'py>(
     Ok(d)
 }
 
-/// A scenario or study given as a path or as a dictionary (JSON-able, converted to TOML and
-/// named `<dict>` in errors, its relative paths resolved against `base_dir`). Returns the TOML
-/// text (None for a path: the library reads the file) and the path it is known by.
-fn source(
-    py: Python<'_>,
-    arg: &str,
-    obj: &Bound<'_, PyAny>,
-    base_dir: Option<PathBuf>,
-) -> PyResult<(Option<String>, PathBuf)> {
-    if obj.is_instance_of::<PyDict>() {
-        let json: String = py
-            .import("json")?
-            .call_method1("dumps", (obj,))
-            .map_err(|e| arg_error(arg, format!("cannot be written as JSON: {e}")))?
-            .extract()?;
-        let value: toml::Value = serde_json::from_str(&json)
-            .map_err(|e| arg_error(arg, format!("cannot be written as TOML: {e}")))?;
-        let text = toml::to_string(&value)
-            .map_err(|e| arg_error(arg, format!("cannot be written as TOML: {e}")))?;
-        let path = base_dir.unwrap_or_default().join("<dict>");
-        return Ok((Some(text), path));
-    }
-    let path: PathBuf = obj
-        .extract()
-        .map_err(|_| arg_error(arg, "expected a path (str or os.PathLike) or a dict"))?;
-    Ok((None, path))
-}
-
 /// The backends of the pipeline's stages, opened (the truth's, and an f64 one for the
 /// predictors beside an f32 truth).
 fn open_stages(
@@ -295,7 +133,7 @@ pub fn run_scenario<'py>(
     if history_every == 0 {
         return Err(arg_error("history_every", "must be at least 1"));
     }
-    let (text, path) = source(py, "scenario", scenario, base_dir)?;
+    let (text, path) = source("scenario", scenario, base_dir)?;
     let (truth, predictor) = open_stages(backend, precision, threads)?;
     let stop = Stop::default();
     let (json, table, histories) = py
@@ -372,7 +210,14 @@ pub fn study_table(
     progress: Option<Py<PyAny>>,
     base_dir: Option<PathBuf>,
 ) -> PyResult<(Vec<String>, Vec<Vec<String>>)> {
-    let (text, path) = source(py, "study", study, base_dir)?;
+    // Checked here so that the error names the Python argument, not the CLI option.
+    if batch == Some(0) {
+        return Err(arg_error("batch", "must be at least 1"));
+    }
+    if let Some(g) = memory_gb.filter(|g| !(g.is_finite() && *g > 0.0)) {
+        return Err(arg_error("memory_gb", format!("must be > 0, got {g}")));
+    }
+    let (text, path) = source("study", study, base_dir)?;
     let mut opts = RunOptions::from_args(
         &out,
         shard.as_deref(),
