@@ -22,8 +22,13 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 "$VENV/bin/python" -m pip install --quiet "maturin>=1.9,<2" numpy scipy pytest
 
-cargo build --release --bin mmcsim
 # maturin develop installs into the active environment: activate it for this one call.
 VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" \
   "$VENV/bin/maturin" develop --release --quiet -m python/Cargo.toml
+# The command line, built with the workspace's unified features (pyo3 and numpy turn on a
+# few features of shared dependencies, syn's among them): it reuses every artifact of the
+# extension's build instead of compiling the dependency tree a second time. Features of
+# dependencies do not change arithmetic: its numbers are those of `cargo build --release`.
+PYO3_BUILD_EXTENSION_MODULE=1 PYO3_PYTHON="$VENV/bin/python" \
+  cargo build --release -p mmcsim -p mmcsim-python --bin mmcsim
 MMCSIM_BIN="$ROOT/target/release/mmcsim" "$VENV/bin/python" -m pytest -q python/tests "$@"

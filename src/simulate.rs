@@ -153,3 +153,113 @@ impl OpenLoop {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::backend::reference::ReferenceBackend;
+    use crate::backend::Backend;
+    use crate::model::Dof;
+    use crate::progress::NoProgress;
+    use nalgebra::DMatrix;
+
+    fn dof(name: &str) -> Dof {
+        Dof {
+            name: name.into(),
+            unit: "rad".into(),
+            description: String::new(),
+        }
+    }
+
+    /// One mode, one input, one output (shapes 1): the plain damped oscillator.
+    fn oscillator(omega: f64, zeta: f64) -> ModalModel {
+        ModalModel {
+            name: "oscillator".into(),
+            omega: vec![omega],
+            zeta: vec![zeta],
+            inputs: vec![dof("u")],
+            outputs: vec![dof("y")],
+            phi_in: DMatrix::from_element(1, 1, 1.0),
+            phi_out: DMatrix::from_element(1, 1, 1.0),
+        }
+    }
+
+    /// The closed-form unit-step response of `q'' + 2 zeta w q' + w^2 q = 1` from rest.
+    fn step_response(w: f64, z: f64, t: f64) -> f64 {
+        let wd = w * (1.0 - z * z).sqrt();
+        let decay = (-z * w * t).exp();
+        (1.0 - decay * ((wd * t).cos() + z * w / wd * (wd * t).sin())) / (w * w)
+    }
+
+    /// Runs `run` on the reference backend and returns `[case][step + 1]` (output 0).
+    fn outputs(run: &OpenLoop) -> Vec<Vec<f64>> {
+        let backend = ReferenceBackend::new();
+        let mut batch = backend.create_batch(&run.spec).unwrap();
+        let cases = run.spec.n_cases;
+        let mut y = vec![vec![0.0]; cases];
+        run.run(batch.as_mut(), &NoProgress, &mut |_, k, _u, out| {
+            for (c, yc) in y.iter_mut().enumerate() {
+                yc.extend_from_slice(&out[c * k..(c + 1) * k]);
+            }
+            Ok(())
+        })
+        .unwrap();
+        y
+    }
+
+    fn step_table(t_end: f64) -> InputTable {
+        InputTable::from_columns(vec![0.0, t_end], vec![(0, vec![1.0, 1.0])], "test").unwrap()
+    }
+
+    #[test]
+    fn a_step_input_gives_the_closed_form_response_across_chunks() {
+        let (w, z, dt) = (3.0, 0.05, 0.001);
+        let steps = 2 * CHUNK + 17; // three chunks, the last one short
+        let m = oscillator(w, z);
+        let tables = vec![step_table(steps as f64 * dt)];
+        let run = OpenLoop::new(&m, tables, dt, Hold::FirstOrder, None, ("m", "dt")).unwrap();
+        assert_eq!(run.steps, steps);
+        let y = &outputs(&run)[0];
+        assert_eq!(y.len(), steps + 1);
+        for (k, &v) in y.iter().enumerate().step_by(97) {
+            let truth = step_response(w, z, k as f64 * dt);
+            assert!((v - truth).abs() < 1e-12, "step {k}: {v} vs {truth}");
+        }
+    }
+
+    #[test]
+    fn per_case_frequencies_and_damping_give_each_case_its_own_response() {
+        let dt = 0.002;
+        let m = oscillator(1.0, 0.01);
+        let tables = vec![step_table(10.0), step_table(10.0)];
+        let modes = (vec![2.0, 5.0], vec![0.02, 0.3]);
+        let run = OpenLoop::new(&m, tables, dt, Hold::Zero, Some(modes), ("m", "dt")).unwrap();
+        let y = outputs(&run);
+        for (c, (w, z)) in [(2.0, 0.02), (5.0, 0.3)].into_iter().enumerate() {
+            let k = run.steps;
+            let truth = step_response(w, z, k as f64 * dt);
+            assert!((y[c][k] - truth).abs() < 1e-12, "case {c}: {} vs {truth}", y[c][k]);
+        }
+    }
+
+    #[test]
+    fn bad_runs_and_tables_are_refused_naming_the_field() {
+        let m = oscillator(1.0, 0.01);
+        let err = |r: Result<OpenLoop>| r.unwrap_err().to_string();
+        let e = err(OpenLoop::new(&m, vec![step_table(1.0)], 2.0, Hold::Zero, None, ("m", "dt")));
+        assert!(e.starts_with("dt: ") && e.contains("longer than the input record"), "{e}");
+        let e = err(OpenLoop::new(&m, vec![step_table(1.0)], -1.0, Hold::Zero, None, ("m", "dt")));
+        assert!(e.starts_with("dt: must be a positive"), "{e}");
+        let e = err(OpenLoop::new(&m, vec![], 0.1, Hold::Zero, None, ("m", "dt")));
+        assert!(e.contains("no cases"), "{e}");
+        let t = |t: Vec<f64>, v: Vec<f64>| InputTable::from_columns(t, vec![(0, v)], "arr");
+        let e = t(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap_err().to_string();
+        assert!(e.starts_with("arr: t: must increase strictly"), "{e}");
+        let e = t(vec![0.0, 1.0], vec![1.0]).unwrap_err().to_string();
+        assert!(e.starts_with("arr: u: input 0 has 1 samples"), "{e}");
+        let e = t(vec![0.0, 1.0], vec![1.0, f64::NAN]).unwrap_err().to_string();
+        assert!(e.starts_with("arr: u: input 0 sample 1 is NaN"), "{e}");
+        let e = t(vec![0.0], vec![1.0]).unwrap_err().to_string();
+        assert!(e.contains("at least two samples"), "{e}");
+    }
+}

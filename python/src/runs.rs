@@ -4,8 +4,6 @@ use std::path::{Path, PathBuf};
 
 use mmcsim::backend::select::{select_backend, BackendKind};
 use mmcsim::backend::{Backend, Precision};
-use mmcsim::discretize::Hold;
-use mmcsim::io::inputs_csv::InputTable;
 use mmcsim::jitter::JitterMeter;
 use mmcsim::mmc::pipeline::{
     from_scenario, jitter_json, jitter_table, predictor_backend_for, run_cases, CaseOutcome,
@@ -13,17 +11,13 @@ use mmcsim::mmc::pipeline::{
 };
 use mmcsim::progress::Progress;
 use mmcsim::scenario::Scenario;
-use mmcsim::simulate::{OpenLoop, PerCaseModes};
 use mmcsim::study::runner::read_csv;
 use mmcsim::study::{run_study, Plan, RunOptions};
-use mmcsim::Error;
-use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::arrays::{real, real_nd, to_numpy, Real};
+use crate::arrays::{real, to_numpy};
 use crate::errors::{arg_error, to_py};
-use crate::model::Model;
 use crate::source::source;
 use crate::watch::{reporter, Stop, Watch};
 

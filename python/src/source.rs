@@ -18,10 +18,10 @@ fn to_toml(arg: &str, at: &str, obj: &Bound<'_, PyAny>) -> PyResult<toml::Value>
         return Ok(toml::Value::Boolean(obj.extract()?));
     }
     if obj.is_instance_of::<PyInt>() {
-        let v: i64 = obj
-            .extract()
-            .map_err(|_| bad(format!("integer {} does not fit in 64 bits", obj.repr()?)))?;
-        return Ok(toml::Value::Integer(v));
+        return match obj.extract::<i64>() {
+            Ok(v) => Ok(toml::Value::Integer(v)),
+            Err(_) => Err(bad(format!("integer {} does not fit in 64 bits", obj.repr()?))),
+        };
     }
     if obj.is_instance_of::<PyFloat>() {
         return Ok(toml::Value::Float(obj.extract()?));
@@ -32,9 +32,9 @@ fn to_toml(arg: &str, at: &str, obj: &Bound<'_, PyAny>) -> PyResult<toml::Value>
     if let Ok(d) = obj.cast::<PyDict>() {
         let mut t = toml::Table::new();
         for (k, v) in d.iter() {
-            let key: String = k
-                .extract()
-                .map_err(|_| bad(format!("keys must be strings, got {}", k.repr().map(|r| r.to_string()).unwrap_or_default())))?;
+            let Ok(key) = k.extract::<String>() else {
+                return Err(bad(format!("keys must be strings, got {}", k.repr()?)));
+            };
             let here = if at.is_empty() { key.clone() } else { format!("{at}.{key}") };
             t.insert(key, to_toml(arg, &here, &v)?);
         }
