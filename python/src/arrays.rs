@@ -39,9 +39,11 @@ pub fn real(py: Python<'_>, arg: &str, obj: &Bound<'_, PyAny>) -> PyResult<Real>
     };
     let arr: PyReadonlyArrayDyn<'_, f64> = a.extract()?;
     let shape = arr.shape().to_vec();
+    // `as_slice` also accepts Fortran-ordered arrays (memory order, not row-major): only a
+    // C-contiguous array is copied as it lies.
     let values = match arr.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => arr.as_array().iter().copied().collect(),
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => arr.as_array().iter().copied().collect(),
     };
     Ok(Real { values, shape })
 }

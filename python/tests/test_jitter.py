@@ -48,6 +48,8 @@ def test_is_vectorised_over_leading_axes():
     xt = np.ascontiguousarray(x.transpose(2, 0, 1)).transpose(1, 2, 0)
     assert not xt.flags.c_contiguous
     np.testing.assert_array_equal(mmcsim.jitter(xt, 0.01, windows)["peak_to_peak"], j["peak_to_peak"])
+    xf = np.asfortranarray(x)
+    np.testing.assert_array_equal(mmcsim.jitter(xf, 0.01, windows)["rms"], j["rms"])
 
 
 @pytest.mark.parametrize(

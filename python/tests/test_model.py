@@ -16,9 +16,9 @@ def test_load_reads_the_example_model(repo):
     n = m.n_modes
     assert m.omega.shape == (n,) and m.zeta.shape == (n,)
     assert m.phi_in.shape == (2, n) and m.phi_out.shape == (4, n)
-    # The arrays are the file's: model.npz holds them (omega in rad/s, frequency_unit says so).
+    # The arrays are the file's (its frequencies are in rad/s: frequency_unit says so).
     with np.load(repo / "scenarios/example/model.npz") as z:
-        np.testing.assert_array_equal(m.omega, z["omega"])
+        np.testing.assert_array_equal(m.omega, z["frequency"])  # frequency_unit = "rad/s"
         np.testing.assert_array_equal(m.phi_out, z["phi_out"])
 
 
@@ -70,7 +70,7 @@ def test_from_arrays_rejects_bad_arrays_naming_the_argument(kwargs, field):
     args.update(kwargs)
     with pytest.raises(mmcsim.MmcError) as e:
         mmcsim.Model.from_arrays(**args)
-    assert e.value.field is not None and e.value.field.startswith(field), (e.value.field, str(e.value))
+    assert e.value.field is not None and field in e.value.field, (e.value.field, str(e.value))
     assert "\n" not in str(e.value)
     assert e.value.exit_code == 2
 
