@@ -88,10 +88,7 @@ impl OpenLoop {
         let n_cases = tables.len();
         let (omega, zeta) = match modes {
             Some(m) => m,
-            None => (
-                model.omega.repeat(n_cases),
-                model.zeta.repeat(n_cases),
-            ),
+            None => (model.omega.repeat(n_cases), model.zeta.repeat(n_cases)),
         };
         let spec = BatchSpec {
             dt,
@@ -238,7 +235,11 @@ mod tests {
         for (c, (w, z)) in [(2.0, 0.02), (5.0, 0.3)].into_iter().enumerate() {
             let k = run.steps;
             let truth = step_response(w, z, k as f64 * dt);
-            assert!((y[c][k] - truth).abs() < 1e-12, "case {c}: {} vs {truth}", y[c][k]);
+            assert!(
+                (y[c][k] - truth).abs() < 1e-12,
+                "case {c}: {} vs {truth}",
+                y[c][k]
+            );
         }
     }
 
@@ -246,18 +247,44 @@ mod tests {
     fn bad_runs_and_tables_are_refused_naming_the_field() {
         let m = oscillator(1.0, 0.01);
         let err = |r: Result<OpenLoop>| r.unwrap_err().to_string();
-        let e = err(OpenLoop::new(&m, vec![step_table(1.0)], 2.0, Hold::Zero, None, ("m", "dt")));
-        assert!(e.starts_with("dt: ") && e.contains("longer than the input record"), "{e}");
-        let e = err(OpenLoop::new(&m, vec![step_table(1.0)], -1.0, Hold::Zero, None, ("m", "dt")));
+        let e = err(OpenLoop::new(
+            &m,
+            vec![step_table(1.0)],
+            2.0,
+            Hold::Zero,
+            None,
+            ("m", "dt"),
+        ));
+        assert!(
+            e.starts_with("dt: ") && e.contains("longer than the input record"),
+            "{e}"
+        );
+        let e = err(OpenLoop::new(
+            &m,
+            vec![step_table(1.0)],
+            -1.0,
+            Hold::Zero,
+            None,
+            ("m", "dt"),
+        ));
         assert!(e.starts_with("dt: must be a positive"), "{e}");
-        let e = err(OpenLoop::new(&m, vec![], 0.1, Hold::Zero, None, ("m", "dt")));
+        let e = err(OpenLoop::new(
+            &m,
+            vec![],
+            0.1,
+            Hold::Zero,
+            None,
+            ("m", "dt"),
+        ));
         assert!(e.contains("no cases"), "{e}");
         let t = |t: Vec<f64>, v: Vec<f64>| InputTable::from_columns(t, vec![(0, v)], "arr");
         let e = t(vec![0.0, 0.0], vec![1.0, 1.0]).unwrap_err().to_string();
         assert!(e.starts_with("arr: t: must increase strictly"), "{e}");
         let e = t(vec![0.0, 1.0], vec![1.0]).unwrap_err().to_string();
         assert!(e.starts_with("arr: u: input 0 has 1 samples"), "{e}");
-        let e = t(vec![0.0, 1.0], vec![1.0, f64::NAN]).unwrap_err().to_string();
+        let e = t(vec![0.0, 1.0], vec![1.0, f64::NAN])
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("arr: u: input 0 sample 1 is NaN"), "{e}");
         let e = t(vec![0.0], vec![1.0]).unwrap_err().to_string();
         assert!(e.contains("at least two samples"), "{e}");

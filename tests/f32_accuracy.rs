@@ -166,7 +166,12 @@ fn navbase_feedback_reduced_model_full_record_cpu_f32() {
         Box::new(CpuBackend::new(Precision::F64, None)),
         Split::free_modes(),
     );
-    let free = compare("navbase feedback, free modes f64", &study, &case, &free_only);
+    let free = compare(
+        "navbase feedback, free modes f64",
+        &study,
+        &case,
+        &free_only,
+    );
     assert!(passes(&fixed), "cpu f32 {}", summary(&fixed));
     assert!(
         !passes(&free),

@@ -4,8 +4,8 @@ with matplotlib when it is installed.
 
     python python/examples/modis_t_table.py [--quick] [--out modis_t_table.svg]
 
---quick runs at a 10 ms step instead of the scenario's 2 ms (a few times faster; values move
-in the third digit).
+--quick runs at a 10 ms step instead of the scenario's 2 ms (five times fewer steps; the
+values move by at most 1 in the fourth digit: 30 s on 2 busy cores).
 """
 
 import argparse

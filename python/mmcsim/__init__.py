@@ -230,8 +230,10 @@ def jitter(
     dict
         ``window_s [windows]``; ``peak_to_peak`` and ``rms``, shape ``(..., windows)``, the
         largest over every window position, in the signal's unit; ``peak_to_peak_bounds``
-        and ``rms_bounds`` ``(..., windows, 2)`` (equal to the value unless the meter's
-        memory bound clamped the window); ``clamped`` ``(..., windows)`` bool.
+        and ``rms_bounds`` ``(..., windows, 2)``: a rigorous bracket ``[lo, hi]`` of the true
+        value when the meter's bounded memory made it approximate, else ``[value, value]``;
+        ``clamped`` ``(..., windows)`` bool: the record is shorter than the window, so the
+        whole record was the only window.
     """
     return _native.jitter(signal, float(dt), [float(w) for w in windows])
 

@@ -32,7 +32,10 @@ fn dof(item: &Bound<'_, PyAny>, unit: &str, arg: &str) -> PyResult<Dof> {
     } else {
         return Err(arg_error(
             arg,
-            format!("each entry must be a name or a (name, unit) pair, got {}", item.repr()?),
+            format!(
+                "each entry must be a name or a (name, unit) pair, got {}",
+                item.repr()?
+            ),
         ));
     };
     Ok(Dof {

@@ -51,7 +51,10 @@ pub fn jitter<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let s = real(py, "signal", signal)?;
     let Some((&n, lead)) = s.shape.split_last() else {
-        return Err(arg_error("signal", "expected an array [..., samples], got a scalar"));
+        return Err(arg_error(
+            "signal",
+            "expected an array [..., samples], got a scalar",
+        ));
     };
     mmcsim::simulate::check_dt(dt, "dt").map_err(to_py)?;
     // The meter's own error names the window; as an argument error it names `windows`.
@@ -212,15 +215,9 @@ pub fn study_table(
         return Err(arg_error("memory_gb", format!("must be > 0, got {g}")));
     }
     let (text, path) = source("study", study, base_dir)?;
-    let mut opts = RunOptions::from_args(
-        &out,
-        shard.as_deref(),
-        resume,
-        batch,
-        memory_gb,
-        &require,
-    )
-    .map_err(to_py)?;
+    let mut opts =
+        RunOptions::from_args(&out, shard.as_deref(), resume, batch, memory_gb, &require)
+            .map_err(to_py)?;
     let stop = Stop::default();
     opts.progress = reporter(progress, &stop);
     let plan = py

@@ -1,11 +1,11 @@
 //! The Python `simulate`: arrays to the library's open-loop run ([`mmcsim::simulate`]) and
 //! its outputs back to an array.
 
+use mmcsim::backend::Backend;
 use mmcsim::discretize::Hold;
 use mmcsim::io::inputs_csv::InputTable;
 use mmcsim::model::ModalModel;
 use mmcsim::simulate::{OpenLoop, PerCaseModes};
-use mmcsim::backend::Backend;
 use numpy::PyArrayDyn;
 use pyo3::prelude::*;
 
@@ -82,7 +82,11 @@ fn tables(m: &ModalModel, t: &[f64], u: &Real, cases: usize) -> PyResult<Vec<Inp
     let per_case_u = samples * n_in;
     (0..cases)
         .map(|c| {
-            let base = if u.shape.len() == 3 { c * per_case_u } else { 0 };
+            let base = if u.shape.len() == 3 {
+                c * per_case_u
+            } else {
+                0
+            };
             let columns = (0..n_in)
                 .map(|k| {
                     let col = (0..samples)

@@ -20,7 +20,10 @@ fn to_toml(arg: &str, at: &str, obj: &Bound<'_, PyAny>) -> PyResult<toml::Value>
     if obj.is_instance_of::<PyInt>() {
         return match obj.extract::<i64>() {
             Ok(v) => Ok(toml::Value::Integer(v)),
-            Err(_) => Err(bad(format!("integer {} does not fit in 64 bits", obj.repr()?))),
+            Err(_) => Err(bad(format!(
+                "integer {} does not fit in 64 bits",
+                obj.repr()?
+            ))),
         };
     }
     if obj.is_instance_of::<PyFloat>() {
@@ -35,7 +38,11 @@ fn to_toml(arg: &str, at: &str, obj: &Bound<'_, PyAny>) -> PyResult<toml::Value>
             let Ok(key) = k.extract::<String>() else {
                 return Err(bad(format!("keys must be strings, got {}", k.repr()?)));
             };
-            let here = if at.is_empty() { key.clone() } else { format!("{at}.{key}") };
+            let here = if at.is_empty() {
+                key.clone()
+            } else {
+                format!("{at}.{key}")
+            };
             t.insert(key, to_toml(arg, &here, &v)?);
         }
         return Ok(toml::Value::Table(t));

@@ -9,8 +9,8 @@ use crate::error::{Error, Result};
 use crate::io::atomic::{write_atomic, AtomicFile};
 use crate::io::plot::{line_plot, Series};
 use crate::mmc::pipeline::{
-    from_scenario, jitter_json, jitter_table, predictor_backend_for, run_cases, CaseHistory, CaseOutcome,
-    HistorySink, StageBackends,
+    from_scenario, jitter_json, jitter_table, predictor_backend_for, run_cases, CaseHistory,
+    CaseOutcome, HistorySink, StageBackends,
 };
 use crate::progress::Progress as _;
 use crate::scenario::Scenario;

@@ -118,27 +118,27 @@ pub fn run(a: &SimulateArgs) -> Result<()> {
     };
     let progress = crate::cli::progress::Bar::new(steps as u64, "steps");
     let mut corrected = vec![0.0; p];
-    run.run(
-        batch.as_mut(),
-        &progress,
-        &mut |step0: usize, k: usize, u: &[f64], out: &[f64]| -> Result<()> {
-            for s in 0..k {
-                let mut row = &out[s * p..(s + 1) * p];
-                if let Some(t) = &truncated {
-                    corrected.copy_from_slice(row);
-                    t.correct(&u[(s + end_row) * m..(s + end_row + 1) * m], &mut corrected);
-                    row = &corrected;
-                }
-                write!(csv, "{}", run.time(step0 + s + 1)).map_err(io)?;
-                for (c, &y) in row.iter().enumerate() {
-                    meters[c].push(y);
-                    write!(csv, ",{y:e}").map_err(io)?;
-                }
-                writeln!(csv).map_err(io)?;
+    run.run(batch.as_mut(), &progress, &mut |step0: usize,
+                                             k: usize,
+                                             u: &[f64],
+                                             out: &[f64]|
+     -> Result<()> {
+        for s in 0..k {
+            let mut row = &out[s * p..(s + 1) * p];
+            if let Some(t) = &truncated {
+                corrected.copy_from_slice(row);
+                t.correct(&u[(s + end_row) * m..(s + end_row + 1) * m], &mut corrected);
+                row = &corrected;
             }
-            Ok(())
-        },
-    )?;
+            write!(csv, "{}", run.time(step0 + s + 1)).map_err(io)?;
+            for (c, &y) in row.iter().enumerate() {
+                meters[c].push(y);
+                write!(csv, ",{y:e}").map_err(io)?;
+            }
+            writeln!(csv).map_err(io)?;
+        }
+        Ok(())
+    })?;
     csv.commit()?;
     let mut per_output = serde_json::Map::new();
     for (d, meter) in model.outputs.iter().zip(&meters) {

@@ -136,11 +136,7 @@ impl InputTable {
             if v.len() != t.len() {
                 return Err(bad(
                     "u",
-                    format!(
-                        "input {row} has {} samples, t has {}",
-                        v.len(),
-                        t.len()
-                    ),
+                    format!("input {row} has {} samples, t has {}", v.len(), t.len()),
                 ));
             }
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
