@@ -56,6 +56,9 @@ pub struct OpenLoop {
 /// Per-case frequencies and damping, `[case][mode]` each (rad/s, ratio).
 pub type PerCaseModes = (Vec<f64>, Vec<f64>);
 
+/// What [`OpenLoop::run`] hands each chunk to: `(step0, k, inputs, outputs)`.
+pub type ChunkSink<'a> = dyn FnMut(usize, usize, &[f64], &[f64]) -> Result<()> + 'a;
+
 impl OpenLoop {
     /// A run of `model` with one case per table (the tables share their sample times), step
     /// `dt` and hold `hold`; `modes` replaces the model's `omega`/`zeta` per case. `places`
@@ -126,7 +129,7 @@ impl OpenLoop {
         &self,
         batch: &mut dyn Batch,
         progress: &dyn Progress,
-        sink: &mut dyn FnMut(usize, usize, &[f64], &[f64]) -> Result<()>,
+        sink: &mut ChunkSink<'_>,
     ) -> Result<()> {
         let (b, m, p) = (self.spec.n_cases, self.spec.n_inputs, self.spec.n_outputs());
         let dt = self.spec.dt;

@@ -4,7 +4,7 @@ Users call the wrappers in :mod:`mmcsim`; these are the functions they call.
 """
 
 from os import PathLike
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt

@@ -53,7 +53,21 @@ fn matrix(py: Python<'_>, arg: &str, obj: &Bound<'_, PyAny>) -> PyResult<DMatrix
 
 #[pymethods]
 impl Model {
-    /// Loads a model (its ``model.toml`` or the directory holding it).
+    /// Loads a model (docs/model-format.md).
+    ///
+    /// Parameters
+    /// ----------
+    /// path : str or os.PathLike
+    ///     The model's ``model.toml``, or the directory holding it.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///
+    /// Raises
+    /// ------
+    /// MmcError
+    ///     The file and field that is wrong (``field``).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let loaded = py.detach(|| load_model(&path)).map_err(to_py)?;
@@ -63,8 +77,29 @@ impl Model {
         })
     }
 
-    /// A model from arrays: ``omega [N]`` (rad/s), ``zeta [N]``, ``phi_in [inputs, N]``,
-    /// ``phi_out [outputs, N]``, and the DOFs as names or ``(name, unit)`` pairs.
+    /// A model from arrays, checked as a model file is.
+    ///
+    /// Parameters
+    /// ----------
+    /// omega, zeta : array_like, shape (modes,)
+    ///     Circular frequencies (rad/s, 0 for rigid modes) and damping ratios.
+    /// phi_in : array_like, shape (inputs, modes)
+    ///     Mass-normalised mode shapes at the input DOFs.
+    /// phi_out : array_like, shape (outputs, modes)
+    ///     Mode shapes at the output DOFs.
+    /// inputs, outputs : sequence of str or (str, str)
+    ///     DOF names, or ``(name, unit)`` pairs (default units ``N*m`` and ``rad``).
+    /// name : str
+    ///     Model name.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///
+    /// Raises
+    /// ------
+    /// MmcError
+    ///     A bad array (``field`` names the argument).
     #[staticmethod]
     #[pyo3(signature = (omega, zeta, phi_in, phi_out, inputs, outputs, name = "model"))]
     #[allow(clippy::too_many_arguments)]
@@ -102,10 +137,32 @@ impl Model {
         })
     }
 
-    /// Imports NASTRAN normal modes (F06, or punch with real eigenvectors) with the DOFs bound
-    /// by ``dofs`` (a DOFS.toml) and ``damping`` (a ratio for every mode, or a table file).
+    /// Imports NASTRAN normal modes, as ``mmcsim model import-nastran`` (docs/models.md).
+    ///
+    /// Parameters
+    /// ----------
+    /// results : str or os.PathLike
+    ///     The F06, or a punch file with real eigenvectors.
+    /// dofs : str or os.PathLike
+    ///     The DOFS.toml binding grid points and components to named DOFs.
+    /// damping : float or str
+    ///     One ratio for every mode, or a damping table file.
+    /// rigid_tol : float
+    ///     Modes below this frequency (Hz) are rigid.
+    /// subcase : int, optional
+    ///     The subcase to read.
+    /// mass_from : str or os.PathLike, optional
+    ///     An F06 to read the generalized masses from.
+    /// name : str, optional
+    ///     Model name.
+    ///
+    /// Returns
+    /// -------
+    /// Model
+    ///     With the import's report in ``import_report``.
     #[staticmethod]
     #[pyo3(signature = (results, dofs, damping, rigid_tol = 0.01, subcase = None, mass_from = None, name = None))]
+    #[allow(clippy::too_many_arguments)]
     fn import_nastran(
         py: Python<'_>,
         results: PathBuf,
@@ -137,7 +194,13 @@ impl Model {
         })
     }
 
-    /// Writes the interchange export: ``dir/model.npz`` and ``dir/model.json``.
+    /// Writes the interchange export ``dir/model.npz`` and ``dir/model.json``, as
+    /// ``mmcsim model export``.
+    ///
+    /// Parameters
+    /// ----------
+    /// dir : str or os.PathLike
+    ///     Output directory (created).
     fn export(&self, py: Python<'_>, dir: PathBuf) -> PyResult<()> {
         py.detach(|| export_model(&self.inner, &dir)).map_err(to_py)
     }

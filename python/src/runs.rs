@@ -59,7 +59,7 @@ pub fn jitter<'py>(
     mmcsim::simulate::check_dt(dt, "dt").map_err(to_py)?;
     // The meter's own error names the window; as an argument error it names `windows`.
     JitterMeter::new(dt, &windows).map_err(|e| arg_error("windows", e.to_string()))?;
-    let rows = if n == 0 { 0 } else { s.values.len() / n };
+    let rows = s.values.len().checked_div(n).unwrap_or(0);
     let nw = windows.len();
     let results = py.detach(|| {
         let mut pp = Vec::with_capacity(rows * nw);
@@ -101,13 +101,12 @@ pub fn jitter<'py>(
     Ok(d)
 }
 
+/// The truth's backend and, beside an f32 truth, the predictors' f64 one.
+type Stages = (Box<dyn Backend>, Option<Box<dyn Backend>>);
+
 /// The backends of the pipeline's stages, opened (the truth's, and an f64 one for the
 /// predictors beside an f32 truth).
-fn open_stages(
-    backend: &str,
-    precision: &str,
-    threads: Option<usize>,
-) -> PyResult<(Box<dyn Backend>, Option<Box<dyn Backend>>)> {
+fn open_stages(backend: &str, precision: &str, threads: Option<usize>) -> PyResult<Stages> {
     let truth = open_backend(backend, precision, threads)?;
     let predictor = predictor_backend_for(truth.as_ref(), threads);
     Ok((truth, predictor))
