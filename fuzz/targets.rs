@@ -9,6 +9,7 @@
 //! allocation sized by a number read from the input) and a rejection is a one-line
 //! input error (exit status 2).
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -16,6 +17,7 @@ use mmcsim::io::nastran::{import_bytes, DampingSpec, DofsFile, ImportOptions};
 use mmcsim::model::ModalModel;
 
 /// The names of the targets, in the order `fuzz/run-all.sh` runs them.
+#[allow(dead_code)] // read by the stable replay and run-all.sh, not by a libFuzzer target
 pub const TARGETS: &[&str] = &[
     "scenario_toml",
     "study_toml",
@@ -29,6 +31,51 @@ pub const TARGETS: &[&str] = &[
     "damping_table",
 ];
 
+/// The largest single allocation a target may make: 64 MiB, hundreds of times the largest
+/// input (the seeds are at most 64 KiB and libFuzzer's inputs no longer). An allocation sized
+/// by a number read from the input (a header claiming 1e12 modes) goes over it.
+pub const ALLOCATION_LIMIT: usize = 64 << 20;
+
+/// The system allocator, aborting the process (the finding) on an allocation over
+/// [`ALLOCATION_LIMIT`] instead of trying it: libFuzzer records the input as a crash, and the
+/// stable replay's test binary dies with the message.
+struct Limited;
+
+// SAFETY: every call is passed to the system allocator unchanged, or aborts.
+unsafe impl GlobalAlloc for Limited {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        over_limit(layout.size());
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        over_limit(layout.size());
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        over_limit(new_size);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+/// Aborts on a size over [`ALLOCATION_LIMIT`], after a message written without allocating.
+fn over_limit(size: usize) {
+    if size > ALLOCATION_LIMIT {
+        use std::io::Write;
+        let _ = std::io::stderr()
+            .write_all(b"fuzz invariant broken: one allocation over 64 MiB (sized by the input?)\n");
+        std::process::abort();
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Limited = Limited;
+
 /// The repository root.
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -38,10 +85,18 @@ fn repo() -> PathBuf {
         .to_path_buf()
 }
 
-/// The invariant on a parser's answer: success, or one line of input error.
+/// The invariant on a parser's answer: success, or one line of input error. With
+/// `MMCSIM_FUZZ_VERBOSE` set, the answer is printed (to see what a seed or finding does).
 fn check<T>(r: mmcsim::Result<T>) {
+    let verbose = std::env::var_os("MMCSIM_FUZZ_VERBOSE").is_some();
+    if verbose && r.is_ok() {
+        eprintln!("accepted");
+    }
     if let Err(e) = r {
         let msg = e.to_string();
+        if verbose {
+            eprintln!("rejected: {msg}");
+        }
         assert!(!msg.is_empty(), "empty error message");
         assert!(!msg.contains('\n'), "error message of several lines: {msg:?}");
         assert_eq!(e.exit_code(), 2, "not an input error: {msg}");

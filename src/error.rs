@@ -50,10 +50,14 @@ pub enum Error {
 
 impl Error {
     /// A bad-input error found in `place` (a file, `file: field`, `file:line:col`, or an option name).
+    ///
+    /// Both parts are made one line ([`one_line`]): a message that quotes the input (a CSV
+    /// field holding line breaks) or a parser's own report (a multi-line syntax error) still
+    /// prints as the single line the CLI promises.
     pub fn input(place: impl Into<String>, what: impl Into<String>) -> Self {
         Error::Input {
-            place: place.into(),
-            what: what.into(),
+            place: one_line(place.into()),
+            what: one_line(what.into()),
         }
     }
 
@@ -79,5 +83,50 @@ impl Error {
             Error::Gpu(_) | Error::Numerical(_) => 1,
             Error::Interrupted { signal } => 128 + signal,
         }
+    }
+}
+
+/// `s` on one line: unchanged if it has no line break or other control character; else its
+/// lines, trimmed and without the empty ones, joined by a space, and any other control
+/// character written as an escape (`\u{1}`).
+pub fn one_line(s: String) -> String {
+    if !s.chars().any(char::is_control) {
+        return s;
+    }
+    let joined = s
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    joined
+        .chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_input_error_is_one_line_whatever_it_quotes() {
+        let e = Error::input(
+            "f.csv:3:3",
+            "`\".0,0\n0.03,0.B\r\n\n0.04` is not a number: \u{1}x\ty",
+        );
+        assert_eq!(
+            e.to_string(),
+            "f.csv:3:3: `\".0,0 0.03,0.B 0.04` is not a number: \\u{1}x\\ty"
+        );
+        // Already one line: unchanged.
+        let e = Error::input("a.toml: dt", "must be positive, got -1");
+        assert_eq!(e.to_string(), "a.toml: dt: must be positive, got -1");
     }
 }

@@ -195,6 +195,11 @@ impl Default for MmcParams {
     }
 }
 
+/// The most steps a run may have, settling included: 2^27 (134 million, 37 hours at 1 ms).
+/// The disturbances are sampled at every step before the run (8 bytes a step and input), so
+/// a record length read from a file is bounded before anything is allocated for it.
+pub const MAX_STEPS: u64 = 1 << 27;
+
 impl Scenario {
     /// Reads a scenario file (parse and field-level checks; the model is checked by the pipeline).
     pub fn read(path: &Path) -> Result<Self> {
@@ -229,6 +234,16 @@ impl Scenario {
             return Err(f(
                 "settle",
                 format!("must be >= 0 seconds, got {}", self.settle),
+            ));
+        }
+        let steps = (self.duration + self.settle) / self.dt;
+        if steps > MAX_STEPS as f64 {
+            return Err(f(
+                "duration",
+                format!(
+                    "(duration + settle) / dt = {steps:.3e} steps, more than the {MAX_STEPS} a run \
+                     may have (the disturbances are sampled at every step beforehand)"
+                ),
             ));
         }
         if self.windows.is_empty() {

@@ -410,3 +410,111 @@ fn read_only_output_is_one_line_and_the_run_completes_once_writable() {
     ok(&r);
     assert!(read(&out.join("cases.csv")) == f.reference);
 }
+
+/// The model (a copy of EOS A-1's) and the scenario of a study in `dir`, with the study file.
+fn private_study(dir: &Path) -> (PathBuf, PathBuf, String) {
+    let model = dir.join("model");
+    std::fs::create_dir_all(&model).unwrap();
+    for f in ["model.toml", "model.npz"] {
+        std::fs::copy(repo().join("scenarios/eos-a1/model").join(f), model.join(f)).unwrap();
+    }
+    let sc = dir.join("modis_t.toml");
+    std::fs::copy(repo().join("scenarios/eos-a1/modis_t.toml"), &sc).unwrap();
+    let study = dir.join("study.toml");
+    let text = "scenario = \"modis_t.toml\"\ndt = 0.005\nduration = 30.0\nwindows = [1.0, 9.0]\n\n\
+                [[study.sweep]]\nparameter = \"predictor_frequency_factor\"\nmodes = \"22\"\n\
+                start = 0.95\nstop = 1.05\ncount = 10\n";
+    std::fs::write(&study, text).unwrap();
+    (model, sc, study.to_str().unwrap().to_string())
+}
+
+/// Rewrites the model's arrays with the first mode's damping ratio scaled by `factor`.
+fn scale_first_zeta(model: &Path, factor: f64) {
+    use mmcsim::io::arrays::{read_npz_array, write_npz};
+    let npz = model.join("model.npz");
+    let get = |n: &str| read_npz_array(&npz, n).unwrap().unwrap();
+    let (f, mut z, pi, po) = (get("frequency"), get("zeta"), get("phi_in"), get("phi_out"));
+    z.data[0] *= factor;
+    let arrays: Vec<(&str, &[usize], &[f64])> = vec![
+        ("frequency", &f.shape, &f.data),
+        ("zeta", &z.shape, &z.data),
+        ("phi_in", &pi.shape, &pi.data),
+        ("phi_out", &po.shape, &po.data),
+    ];
+    std::fs::remove_file(&npz).unwrap();
+    write_npz(&npz, &arrays).unwrap();
+}
+
+/// Every file under `dir` with its bytes, sorted by path.
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(snapshot(&p));
+        } else {
+            let b = read(&p);
+            out.push((p, b));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn a_model_or_scenario_edited_under_a_resume_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let (model, sc, study) = private_study(d.path());
+    let full = d.path().join("full");
+    ok(&mmcsim(&["study", &study, "--out", full.to_str().unwrap(), "--batch", "1"]));
+    let reference = read(&full.join("cases.csv"));
+    let out = d.path().join("part");
+    let o = out.to_str().unwrap();
+    let child = spawn(&["study", &study, "--out", o, "--batch", "1"]);
+    wait_for("a first chunk", || finished_chunks(&out) > 0);
+    signal(&child, "TERM");
+    let r = wait_bounded(child, Duration::from_secs(20));
+    assert_eq!(r.status.code(), Some(143), "{}", stderr(&r));
+    let before = snapshot(&out);
+    let resume = || mmcsim(&["study", &study, "--out", o, "--batch", "1", "--resume"]);
+    let refused = |what: &str| {
+        let r = resume();
+        let err = stderr(&r);
+        assert_eq!(r.status.code(), Some(2), "{what}: {err}");
+        assert!(!err.contains("panicked"), "{what}: {err}");
+        let last = err.lines().last().unwrap_or("");
+        assert!(
+            last.starts_with("error: ") && last.contains("different study definition"),
+            "{what}: {err}"
+        );
+        assert!(snapshot(&out) == before, "{what}: the directory was changed");
+    };
+    // The scenario edited: a different lag rate of the predictor.
+    let text = std::fs::read_to_string(&sc).unwrap();
+    assert!(text.contains("lag_rate = 5.0"));
+    std::fs::write(&sc, text.replace("lag_rate = 5.0", "lag_rate = 4.0")).unwrap();
+    refused("scenario edited");
+    std::fs::write(&sc, &text).unwrap();
+    // The model's arrays edited: one damping ratio.
+    let npz = read(&model.join("model.npz"));
+    scale_first_zeta(&model, 1.5);
+    refused("model arrays edited");
+    // Written back, the definition is the same again and the run completes.
+    std::fs::write(model.join("model.npz"), npz).unwrap();
+    let r = resume();
+    ok(&r);
+    assert!(
+        stderr(&r).contains(&format!("{} of 10 cases computed", 10 - finished_before(&before))),
+        "{}",
+        stderr(&r)
+    );
+    assert!(read(&out.join("cases.csv")) == reference, "cases.csv differs");
+}
+
+/// The finished chunks in a [`snapshot`].
+fn finished_before(files: &[(PathBuf, Vec<u8>)]) -> usize {
+    files
+        .iter()
+        .filter(|(p, _)| p.parent().is_some_and(|d| d.ends_with("chunks")))
+        .count()
+}
