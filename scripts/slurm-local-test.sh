@@ -42,6 +42,8 @@ cleanup() {
     [ "${KEEP:-0}" = 1 ] || [ "$rc" -ne 0 ] || rm -rf "$T"
 }
 trap cleanup EXIT
+# Finished chunk files of a shard directory (0 before it exists).
+chunks() { find "$1/chunks" -name 'cases-*.csv' 2>/dev/null | wc -l || true; }
 say() { printf '[%s] %s\n' "$(date +%T)" "$*"; }
 
 # --- munge: a fresh key and a private socket.
@@ -128,13 +130,16 @@ say "submitted array job $JOB (4 tasks)"
 # --- pre-empt task 2 mid-run: SIGTERM to its batch step, as Slurm's pre-emption does first.
 shard=$R/shard-2
 for _ in $(seq 1 6000); do
-    n=$(find "$shard/chunks" -name 'cases-*.csv' 2>/dev/null | wc -l)
+    n=$(chunks "$shard")
     [ "$n" -ge 1 ] && break
     sleep 0.01
 done
 [ ! -e "$shard/cases.csv" ] || { echo "task 2 finished before it could be pre-empted: lengthen the study" >&2; exit 1; }
-scancel --batch --signal=TERM "${JOB}_2"
-say "sent SIGTERM to ${JOB}_2 after $(find "$shard/chunks" -name 'cases-*.csv' | wc -l) chunk(s)"
+# scancel may report "Job can not be altered now, try again later" (and retry) although the
+# signal was delivered: the job's state and exit code below are what is checked.
+scancel --batch --signal=TERM "${JOB}_2" 2>"$T/log/scancel.err" \
+    || say "scancel exited $? ($(tr '\n' ' ' <"$T/log/scancel.err")); checking the task's state"
+say "sent SIGTERM to ${JOB}_2 after $(chunks "$shard") chunk(s)"
 for _ in $(seq 1 120); do
     st=$(scontrol show job "${JOB}_2" | sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p')
     case $st in COMPLETED|FAILED|CANCELLED) break ;; esac
@@ -146,8 +151,8 @@ say "task 2 ended: state $st, exit code $code"
 [ ! -e "$shard/cases.csv" ] || { echo "a pre-empted shard must not look finished" >&2; exit 1; }
 left=$(find "$shard" -name '*.partial*' | wc -l)
 [ "$left" -eq 0 ] || { echo "temporaries left by the pre-empted task: $left" >&2; exit 1; }
-kept=$(find "$shard/chunks" -name 'cases-*.csv' | wc -l)
-grep -h "resume" "$T/jobs/mmcsim-study-${JOB}_2.log" | tail -n 2 | sed 's/^/    task 2 log: /'
+kept=$(chunks "$shard")
+{ grep -h "resume\|interrupted" "$T/jobs/mmcsim-study-${JOB}_2.log" || true; } | tail -n 3 | sed 's/^/    task 2 log: /'
 scontrol requeue "${JOB}_2"
 say "requeued ${JOB}_2 ($kept finished chunk(s) kept)"
 

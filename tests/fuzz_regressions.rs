@@ -18,7 +18,12 @@ fn fuzz_dir() -> PathBuf {
 /// The files of `dir` (none if it does not exist), sorted by name.
 fn files(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.is_file()).collect())
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.is_file())
+                .collect()
+        })
         .unwrap_or_default();
     v.sort();
     v
@@ -52,7 +57,10 @@ fn every_regression_input_is_handled() {
     // A folder of the corpus whose name is no target would never be replayed.
     for d in std::fs::read_dir(&root).unwrap().flatten() {
         let dir = d.file_name().to_string_lossy().into_owned();
-        assert!(targets::TARGETS.contains(&dir.as_str()), "fuzz/regressions/{dir}: no such target");
+        assert!(
+            targets::TARGETS.contains(&dir.as_str()),
+            "fuzz/regressions/{dir}: no such target"
+        );
     }
     assert!(n > 0, "the regression corpus is empty");
 }
@@ -65,7 +73,10 @@ fn every_seed_is_handled() {
     }
     // The shipped study files as they are (with the ACS design, seconds each: too slow to
     // fuzz from, so the fuzz seeds are short ACS-less variants of them).
-    assert_eq!(replay("study_toml", &fuzz_dir().join("seeds/study_toml-acs")), 10);
+    assert_eq!(
+        replay("study_toml", &fuzz_dir().join("seeds/study_toml-acs")),
+        10
+    );
 }
 
 /// A record length read from a file is refused before the disturbances are sampled at every
@@ -80,7 +91,10 @@ fn a_record_of_too_many_steps_is_refused_in_one_line() {
     let msg = e.to_string();
     assert_eq!(e.exit_code(), 2);
     assert!(msg.contains("modis_t.toml: duration:"), "{msg}");
-    assert!(msg.contains("5.000e11 steps, more than the 134217728"), "{msg}");
+    assert!(
+        msg.contains("5.000e11 steps, more than the 134217728"),
+        "{msg}"
+    );
     // The longest record allowed still parses.
     let max = mmcsim::scenario::MAX_STEPS as f64 * 0.002 * (1.0 - 1e-12);
     let ok = text.replace("duration = 1100.0", &format!("duration = {max:?}"));

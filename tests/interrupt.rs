@@ -275,21 +275,29 @@ fn splitmix(state: &mut u64) -> f64 {
 #[test]
 fn sigkill_at_20_random_instants_then_resume_is_bit_identical() {
     let f = fixture();
-    // The uninterrupted run's wall time sets the span the instants are drawn from.
+    // A timed uninterrupted run: when its first chunk appears (start-up: the model, the ACS
+    // design) and when it ends. The instants are drawn over [0.8 x first chunk, end], so a
+    // few land in the start-up and most while chunks are being written, however loaded the
+    // machine is.
+    let timed = f.root.join("timed");
     let t0 = Instant::now();
-    ok(&mmcsim(&[
+    let mut child = spawn(&[
         "study",
         &f.study,
         "--out",
-        f.root.join("timed").to_str().unwrap(),
+        timed.to_str().unwrap(),
         "--batch",
         "1",
-    ]));
+    ]);
+    wait_for("a first chunk", || finished_chunks(&timed) > 0);
+    let first = t0.elapsed().as_secs_f64();
+    ok(&child.wait_with_output().unwrap());
     let span = t0.elapsed().as_secs_f64();
     let mut state = 20_261_221u64;
     let mut mid_run = 0;
     for i in 0..20 {
-        let at = Duration::from_secs_f64(span * splitmix(&mut state));
+        let from = 0.8 * first;
+        let at = Duration::from_secs_f64(from + (span - from) * splitmix(&mut state));
         let out = f.root.join(format!("kill-{i}"));
         let o = out.to_str().unwrap();
         let mut child = spawn(&["study", &f.study, "--out", o, "--batch", "1", "--resume"]);
@@ -324,7 +332,10 @@ fn sigkill_at_20_random_instants_then_resume_is_bit_identical() {
         assert!(temporaries(&out).is_empty(), "kill {i}: temporaries left");
     }
     // The instants must actually hit the run, not only its start-up or its end.
-    assert!(mid_run >= 5, "only {mid_run} of 20 kills landed mid-run");
+    assert!(
+        mid_run >= 5,
+        "only {mid_run} of 20 kills landed mid-run (first chunk at {first:.2} s of {span:.2} s)"
+    );
 }
 
 /// A tmpfs of `size` mounted on `dir`, unmounted on drop; `None` where mounting is not allowed.
@@ -466,7 +477,14 @@ fn a_model_or_scenario_edited_under_a_resume_is_refused() {
     let d = tempfile::tempdir().unwrap();
     let (model, sc, study) = private_study(d.path());
     let full = d.path().join("full");
-    ok(&mmcsim(&["study", &study, "--out", full.to_str().unwrap(), "--batch", "1"]));
+    ok(&mmcsim(&[
+        "study",
+        &study,
+        "--out",
+        full.to_str().unwrap(),
+        "--batch",
+        "1",
+    ]));
     let reference = read(&full.join("cases.csv"));
     let out = d.path().join("part");
     let o = out.to_str().unwrap();
@@ -487,7 +505,10 @@ fn a_model_or_scenario_edited_under_a_resume_is_refused() {
             last.starts_with("error: ") && last.contains("different study definition"),
             "{what}: {err}"
         );
-        assert!(snapshot(&out) == before, "{what}: the directory was changed");
+        assert!(
+            snapshot(&out) == before,
+            "{what}: the directory was changed"
+        );
     };
     // The scenario edited: a different lag rate of the predictor.
     let text = std::fs::read_to_string(&sc).unwrap();
@@ -504,11 +525,17 @@ fn a_model_or_scenario_edited_under_a_resume_is_refused() {
     let r = resume();
     ok(&r);
     assert!(
-        stderr(&r).contains(&format!("{} of 10 cases computed", 10 - finished_before(&before))),
+        stderr(&r).contains(&format!(
+            "{} of 10 cases computed",
+            10 - finished_before(&before)
+        )),
         "{}",
         stderr(&r)
     );
-    assert!(read(&out.join("cases.csv")) == reference, "cases.csv differs");
+    assert!(
+        read(&out.join("cases.csv")) == reference,
+        "cases.csv differs"
+    );
 }
 
 /// The finished chunks in a [`snapshot`].
