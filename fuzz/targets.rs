@@ -67,8 +67,9 @@ unsafe impl GlobalAlloc for Limited {
 fn over_limit(size: usize) {
     if size > ALLOCATION_LIMIT {
         use std::io::Write;
-        let _ = std::io::stderr()
-            .write_all(b"fuzz invariant broken: one allocation over 64 MiB (sized by the input?)\n");
+        let _ = std::io::stderr().write_all(
+            b"fuzz invariant broken: one allocation over 64 MiB (sized by the input?)\n",
+        );
         std::process::abort();
     }
 }
@@ -98,7 +99,10 @@ fn check<T>(r: mmcsim::Result<T>) {
             eprintln!("rejected: {msg}");
         }
         assert!(!msg.is_empty(), "empty error message");
-        assert!(!msg.contains('\n'), "error message of several lines: {msg:?}");
+        assert!(
+            !msg.contains('\n'),
+            "error message of several lines: {msg:?}"
+        );
         assert_eq!(e.exit_code(), 2, "not an input error: {msg}");
     }
 }
@@ -117,7 +121,8 @@ fn example_model() -> &'static ModalModel {
 fn bindings() -> &'static DofsFile {
     static B: OnceLock<DofsFile> = OnceLock::new();
     B.get_or_init(|| {
-        let text = "[[dof]]\nname = \"tip_force_y\"\ngrid = 11\ncomponent = \"T2\"\nkind = \"input\"\n\n\
+        let text =
+            "[[dof]]\nname = \"tip_force_y\"\ngrid = 11\ncomponent = \"T2\"\nkind = \"input\"\n\n\
                     [[dof]]\nname = \"tip_y\"\ngrid = 11\ncomponent = \"T2\"\nkind = \"output\"\n\n\
                     [[dof]]\nname = \"mid_rz\"\ngrid = 6\ncomponent = \"R3\"\nkind = \"output\"\n";
         DofsFile::parse(text, Path::new("fuzz-dofs.toml")).expect("the bindings parse")
