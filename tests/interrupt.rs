@@ -281,7 +281,7 @@ fn sigkill_at_20_random_instants_then_resume_is_bit_identical() {
     // machine is.
     let timed = f.root.join("timed");
     let t0 = Instant::now();
-    let mut child = spawn(&[
+    let child = spawn(&[
         "study",
         &f.study,
         "--out",
