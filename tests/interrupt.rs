@@ -276,9 +276,8 @@ fn splitmix(state: &mut u64) -> f64 {
 fn sigkill_at_20_random_instants_then_resume_is_bit_identical() {
     let f = fixture();
     // A timed uninterrupted run: when its first chunk appears (start-up: the model, the ACS
-    // design) and when it ends. The instants are drawn over [0.8 x first chunk, end], so a
-    // few land in the start-up and most while chunks are being written, however loaded the
-    // machine is.
+    // design) and when it ends; the kill instants are drawn from these spans, so most land
+    // while chunks are being written however loaded the machine is.
     let timed = f.root.join("timed");
     let t0 = Instant::now();
     let child = spawn(&[
@@ -296,11 +295,18 @@ fn sigkill_at_20_random_instants_then_resume_is_bit_identical() {
     let mut state = 20_261_221u64;
     let mut mid_run = 0;
     for i in 0..20 {
-        let from = 0.8 * first;
-        let at = Duration::from_secs_f64(from + (span - from) * splitmix(&mut state));
+        let u = splitmix(&mut state);
         let out = f.root.join(format!("kill-{i}"));
         let o = out.to_str().unwrap();
         let mut child = spawn(&["study", &f.study, "--out", o, "--batch", "1", "--resume"]);
+        // One kill in four during the start-up; the others a random time after this run's
+        // own first chunk, while the rest is being computed.
+        let at = if i % 4 == 0 {
+            Duration::from_secs_f64(u * first)
+        } else {
+            wait_for("a first chunk", || finished_chunks(&out) > 0);
+            Duration::from_secs_f64(u * (span - first))
+        };
         std::thread::sleep(at);
         child.kill().ok();
         child.wait().unwrap();
