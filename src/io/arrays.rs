@@ -135,8 +135,17 @@ fn check_npy_header(bytes: &[u8], place: &str) -> Result<()> {
         ),
         _ => return Ok(()),
     };
+    // A header longer than the file is refused here: npyz would allocate its claimed length
+    // (up to 4 GiB for a version 2 or 3 header) before finding the data short.
     let Some(header) = bytes.get(start..start.saturating_add(len)) else {
-        return Ok(());
+        return Err(Error::input(
+            place,
+            format!(
+                "not a valid .npy file: its header claims {len} bytes, more than the {} after \
+                 the preamble",
+                bytes.len().saturating_sub(start)
+            ),
+        ));
     };
     let header = String::from_utf8_lossy(header);
     let Some(shape) = header
