@@ -17,6 +17,8 @@ set -uo pipefail
 BIN=${1:-target/release/mmcsim}
 OUT=${2:-gpu-bench-out}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=lib/studies.sh
+. "$ROOT/scripts/lib/studies.sh"
 mkdir -p "$OUT"
 log() { echo "[gpu-bench $(date +%H:%M:%S)] $*" >&2; }
 # The whole script stays within GPU_BENCH_BUDGET_S (default 450 s, under 8 minutes with the
@@ -48,24 +50,8 @@ done
 
 log "study: 4096 cases"
 STUDY_DIR=$(mktemp -d)
-cat > "$STUDY_DIR/study.toml" <<TOML
-name = "GPU bench: MODIS-T truth knowledge error, 4096 cases, 30 s"
-scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
-duration = 30.0
-windows = [1.0, 9.0]
-[study.monte_carlo]
-n = ${GPU_BENCH_STUDY_CASES:-4096}
-seed = 1
-sampling = "sobol"
-perturb = "truth"
-[[study.monte_carlo.parameter]]
-parameter = "frequency_factor"
-modes = "flexible"
-per_mode = true
-distribution = "normal"
-mean = 1.0
-sigma = 0.05
-TOML
+mc_study "$STUDY_DIR/study.toml" "GPU bench: MODIS-T truth knowledge error, 4096 cases, 30 s" \
+  "${GPU_BENCH_STUDY_CASES:-4096}" 30.0 1 sobol
 start=$(date +%s.%N)
 timeout "$(limit 240)" "$BIN" study "$STUDY_DIR/study.toml" --out "$OUT/study" --backend gpu --precision f32 \
   > "$OUT/study.txt" 2> "$OUT/study.err"

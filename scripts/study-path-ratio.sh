@@ -19,40 +19,15 @@ OUT=${2:-study-path-out}
 THREADS=${3:-2}
 DUR=${4:-10}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=lib/studies.sh
+. "$ROOT/scripts/lib/studies.sh"
 mkdir -p "$OUT"
 cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
 steps=$(awk "BEGIN{printf \"%d\", $DUR / 0.002 + 0.5}")
 
-cat > "$OUT/mc.toml" <<TOML
-name = "study path: MODIS-T truth Monte Carlo, 64 cases, $DUR s"
-scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
-duration = $DUR
-windows = [1.0, 9.0]
-[study.monte_carlo]
-n = 64
-seed = 7
-sampling = "random"
-perturb = "truth"
-[[study.monte_carlo.parameter]]
-parameter = "frequency_factor"
-modes = "flexible"
-per_mode = true
-distribution = "normal"
-mean = 1.0
-sigma = 0.05
-TOML
-cat > "$OUT/sweep.toml" <<TOML
-name = "study path: MODIS-T predictor frequency of mode 22, 64 points, $DUR s"
-scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
-duration = $DUR
-windows = [1.0, 9.0]
-[[study.sweep]]
-parameter = "predictor_frequency_factor"
-modes = "22"
-start = 0.9
-stop = 1.1
-count = 64
-TOML
+mc_study "$OUT/mc.toml" "study path: MODIS-T truth Monte Carlo, 64 cases, $DUR s" 64 "$DUR" 7 random
+sweep_study "$OUT/sweep.toml" "study path: MODIS-T predictor frequency of mode 22, 64 points, $DUR s" \
+  "$DUR" "[1.0, 9.0]"
 
 # study NAME TRUTH_RUNS
 study() {

@@ -15,41 +15,17 @@ BIN=${1:-target/release/mmcsim}
 OUT=${2:-study-scale-out}
 QUICK=${3:-}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
+# shellcheck source=lib/studies.sh
+. "$ROOT/scripts/lib/studies.sh"
 command -v /usr/bin/time >/dev/null || { echo "needs GNU time (/usr/bin/time, Debian package time)" >&2; exit 2; }
 mkdir -p "$OUT"
 cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
 
 mc() { # n duration file
-cat > "$3" <<TOML
-name = "scale: MODIS-T truth Monte Carlo, $1 cases, $2 s"
-scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
-duration = $2
-windows = [1.0, 9.0]
-[study.monte_carlo]
-n = $1
-seed = 7
-sampling = "random"
-perturb = "truth"
-[[study.monte_carlo.parameter]]
-parameter = "frequency_factor"
-modes = "flexible"
-per_mode = true
-distribution = "normal"
-mean = 1.0
-sigma = 0.05
-TOML
+  mc_study "$3" "scale: MODIS-T truth Monte Carlo, $1 cases, $2 s" "$1" "$2" 7 random
 }
 sweep() { # file
-cat > "$1" <<TOML
-name = "scale: MODIS-T predictor frequency of mode 22, 64 points, full record"
-scenario = "$ROOT/scenarios/eos-a1/modis_t.toml"
-[[study.sweep]]
-parameter = "predictor_frequency_factor"
-modes = "22"
-start = 0.9
-stop = 1.1
-count = 64
-TOML
+  sweep_study "$1" "scale: MODIS-T predictor frequency of mode 22, 64 points, full record" "" ""
 }
 
 runs=()
