@@ -40,6 +40,20 @@ fn ok(o: &Output) {
     assert!(o.status.success(), "mmcsim failed: {}", stderr(o));
 }
 
+/// The uninterrupted run of `study` into `out`, one case a batch: its `cases.csv`, the
+/// reference every interrupted-then-resumed run must equal.
+fn uninterrupted(study: &str, out: &Path) -> Vec<u8> {
+    ok(&mmcsim(&[
+        "study",
+        study,
+        "--out",
+        out.to_str().unwrap(),
+        "--batch",
+        "1",
+    ]));
+    read(&out.join("cases.csv"))
+}
+
 fn read(path: &Path) -> Vec<u8> {
     std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -133,16 +147,7 @@ fn fixture() -> Fixture {
     );
     std::fs::write(&study, text).unwrap();
     let study = study.to_str().unwrap().to_string();
-    let full = root.join("full");
-    ok(&mmcsim(&[
-        "study",
-        &study,
-        "--out",
-        full.to_str().unwrap(),
-        "--batch",
-        "1",
-    ]));
-    let reference = read(&full.join("cases.csv"));
+    let reference = uninterrupted(&study, &root.join("full"));
     Fixture {
         _dir: dir,
         root,
@@ -482,16 +487,7 @@ fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 fn a_model_or_scenario_edited_under_a_resume_is_refused() {
     let d = tempfile::tempdir().unwrap();
     let (model, sc, study) = private_study(d.path());
-    let full = d.path().join("full");
-    ok(&mmcsim(&[
-        "study",
-        &study,
-        "--out",
-        full.to_str().unwrap(),
-        "--batch",
-        "1",
-    ]));
-    let reference = read(&full.join("cases.csv"));
+    let reference = uninterrupted(&study, &d.path().join("full"));
     let out = d.path().join("part");
     let o = out.to_str().unwrap();
     let child = spawn(&["study", &study, "--out", o, "--batch", "1"]);
