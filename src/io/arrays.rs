@@ -85,17 +85,16 @@ fn read_npz_from<R: std::io::Read + std::io::Seek>(
     name: &str,
     archive_place: &str,
 ) -> std::result::Result<Option<Array>, NpzError> {
-    let mut archive = npyz::npz::NpzArchive::new(reader).map_err(NpzError::Archive)?;
+    let mut archive = zip::ZipArchive::new(reader).map_err(|e| NpzError::Archive(e.into()))?;
     let place = format!("{archive_place}: array `{name}`");
     let unreadable = |e: &dyn std::fmt::Display| {
         NpzError::Other(Error::input(&place, format!("cannot be read: {e}")))
     };
     // The member's bytes are read first so that its header can be checked before npyz
-    // interprets it (see `check_npy_header`).
-    let entry = npyz::npz::file_name_from_array_name(name);
-    let mut member = match archive.zip_archive().by_name(&entry) {
+    // interprets it (see `check_npy_header`). `numpy.savez` names the member `NAME.npy`.
+    let mut member = match archive.by_name(&format!("{name}.npy")) {
         Ok(m) => m,
-        Err(npyz::zip::result::ZipError::FileNotFound) => return Ok(None),
+        Err(zip::result::ZipError::FileNotFound) => return Ok(None),
         Err(e) => return Err(unreadable(&e)),
     };
     let mut bytes = Vec::new();
@@ -194,24 +193,32 @@ fn check_npy_header(bytes: &[u8], place: &str) -> Result<()> {
     Ok(())
 }
 
-/// Writes named float64 arrays (shape, row-major data) into a new `.npz` archive at `path`.
+/// Writes named float64 arrays (shape, row-major data) into a new `.npz` archive at `path`:
+/// one deflated `NAME.npy` member per array, as `numpy.savez_compressed` writes them. The
+/// members carry zip's fixed 1980-01-01 timestamp, so the same arrays give the same bytes.
 pub fn write_npz(path: &Path, arrays: &[(&str, &[usize], &[f64])]) -> Result<()> {
     let io = |e| Error::io(path, e);
-    let mut npz = npyz::npz::NpzWriter::create(path).map_err(io)?;
+    let zip_io = |e: zip::result::ZipError| Error::io(path, e.into());
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+    let member = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
     for (name, shape, data) in arrays {
         let dims: Vec<u64> = shape.iter().map(|&d| d as u64).collect();
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        let mut w = npz
-            .array::<f64>(name, Default::default())
-            .map_err(io)?
+        zip.start_file(format!("{name}.npy"), member)
+            .map_err(zip_io)?;
+        let mut w = npyz::WriteOptions::<f64>::new()
             .default_dtype()
             .shape(&dims)
+            .writer(&mut zip)
             .begin_nd()
             .map_err(io)?;
         w.extend(data.iter().copied()).map_err(io)?;
         w.finish().map_err(io)?;
     }
-    Ok(())
+    let mut out = zip.finish().map_err(zip_io)?;
+    std::io::Write::flush(&mut out).map_err(io)
 }
 
 #[cfg(test)]
@@ -260,5 +267,41 @@ mod tests {
         );
         assert!(!msg.contains('\n'));
         assert!(t0.elapsed() < std::time::Duration::from_secs(1));
+    }
+
+    /// Archives written by NumPy 2.4 (`tests/data/npz/`): `numpy.savez` (stored members) and
+    /// `numpy.savez_compressed` (deflated), `a` C-ordered, `b` Fortran-ordered. The values
+    /// are the ones the generating script wrote (`a = arange(6).reshape(2, 3) / 7`).
+    #[test]
+    fn numpy_archives_stored_and_deflated_are_read() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/npz");
+        for file in ["numpy_savez.npz", "numpy_savez_compressed.npz"] {
+            let path = dir.join(file);
+            let a = read_npz_array(&path, "a").unwrap().expect("a");
+            assert_eq!(a.shape, [2, 3], "{file}");
+            let want: Vec<f64> = (0..6).map(|k| k as f64 / 7.0).collect();
+            assert_eq!(a.data, want, "{file}");
+            let b = read_npz_array(&path, "b").unwrap().expect("b");
+            assert_eq!(b.shape, [2, 2], "{file}");
+            assert_eq!(b.data, [1.5, -2.0, 3.25, 1e-300], "{file}: row-major");
+            assert!(read_npz_array(&path, "c").unwrap().is_none(), "{file}");
+        }
+    }
+
+    /// What `write_npz` writes reads back to the same values, and the same arrays give the
+    /// same bytes (no timestamp from the clock in the archive).
+    #[test]
+    fn written_archives_read_back_and_are_reproducible() {
+        let d = tempfile::tempdir().unwrap();
+        let data = [0.1, -2.5e-17, 3.0, f64::MAX, 5.0, 6.0];
+        let (p1, p2) = (d.path().join("1.npz"), d.path().join("2.npz"));
+        for p in [&p1, &p2] {
+            write_npz(p, &[("x", &[2, 3], &data), ("y", &[1], &[7.0])]).unwrap();
+        }
+        assert_eq!(std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
+        let x = read_npz_array(&p1, "x").unwrap().unwrap();
+        assert_eq!((x.shape, x.data), (vec![2, 3], data.to_vec()));
+        let y = read_npz_array(&p1, "y").unwrap().unwrap();
+        assert_eq!((y.shape, y.data), (vec![1], vec![7.0]));
     }
 }
