@@ -1,6 +1,6 @@
 //! What each fuzz target does with its input, shared by the libFuzzer targets
 //! (`fuzz/fuzz_targets/*.rs`) and the stable replay of the committed corpus
-//! (`tests/fuzz_regressions.rs`), so both exercise exactly the same calls.
+//! (`tests/suite/fuzz_regressions.rs`), so both exercise exactly the same calls.
 //!
 //! Every target feeds the bytes to one parser through its in-memory entry point, as if
 //! they were a file in the repository (so relative references, such as a study's base

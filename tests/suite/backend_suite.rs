@@ -17,7 +17,7 @@
 //! the CPU: GPU batches are sized for it). Without an adapter they print why and pass,
 //! unless `MMCSIM_REQUIRE_GPU=1` (CI sets it), which makes them fail.
 
-mod common;
+use crate::common;
 
 use std::f64::consts::PI;
 

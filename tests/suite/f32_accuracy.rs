@@ -12,7 +12,7 @@
 //! record. GPU checks run on any adapter (lavapipe in CI; skipped without one unless
 //! `MMCSIM_REQUIRE_GPU=1`).
 
-mod common;
+use crate::common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

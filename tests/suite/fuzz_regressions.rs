@@ -5,7 +5,7 @@
 //! and a rejection is a one-line input error. This is the CI-sized part of the fuzzing;
 //! the long runs need nightly (`fuzz/run-all.sh`).
 
-#[path = "../fuzz/targets.rs"]
+#[path = "../../fuzz/targets.rs"]
 mod targets;
 
 use std::path::{Path, PathBuf};

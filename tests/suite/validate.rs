@@ -10,8 +10,7 @@
 //! the four-case batches over 6 s.
 //! Each study takes 1-5 s on lavapipe on two cores.
 
-mod common;
-use common::gpu;
+use crate::common::gpu;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
