@@ -27,6 +27,7 @@
 //! sampling = "sobol"            # random | lhs | sobol
 //! perturb = "truth"             # default model of frequency_factor/damping: truth | predictor | both
 //! sensitivity = "rank"          # none | rank | sobol (Saltelli: n (k + 2) runs)
+//! # predictors = ["model", "identified", "perfect"]  # every truth sample with each predictor
 //!
 //! [[study.monte_carlo.parameter]]
 //! parameter = "frequency_factor"
@@ -45,7 +46,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::io::model_files::toml_error;
-use crate::mmc::pipeline::{from_scenario, CaseSpec, Study};
+use crate::mmc::pipeline::{from_scenario, from_scenario_deferred, CaseSpec, Study};
 use crate::model::{ModalModel, ModeSelection};
 use crate::scenario::{Compensation, Scenario};
 
@@ -208,6 +209,45 @@ pub struct MonteCarloDef {
     /// The uncertain parameters.
     #[serde(default)]
     pub parameter: Vec<McParameter>,
+    /// Predictors each truth sample runs with (empty: the base scenario's own, as without
+    /// this field). Every frequency and damping parameter then perturbs the truth.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub predictors: Vec<PredictorKind>,
+}
+
+/// A predictor of `[study.monte_carlo] predictors`: what the MMC predictor of a truth sample
+/// knows of its modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictorKind {
+    /// The nominal finite-element predictor (`predictor_modes` of the base scenario at their
+    /// nominal frequency and damping): the sample's draws are a knowledge error.
+    Model,
+    /// The predictor identified from the base scenario's `[mmc.identification]` experiment
+    /// run on the sample's own truth, with its own sensor noise
+    /// ([`identification_noise_seed`]).
+    Identified,
+    /// Perfect knowledge: the predictor modes at the sample's true frequency and damping
+    /// (exactly the cases of `perturb = "both"`).
+    Perfect,
+}
+
+impl PredictorKind {
+    /// The name in study files and in `cases.csv`'s `predictor` column.
+    pub fn name(self) -> &'static str {
+        match self {
+            PredictorKind::Model => "model",
+            PredictorKind::Identified => "identified",
+            PredictorKind::Perfect => "perfect",
+        }
+    }
+}
+
+/// The sensor-noise seed of the identification experiment of Monte Carlo case `case`, from
+/// the experiment's `seed` (`[mmc.identification] seed`): every truth sample gets its own
+/// noise record, the same whatever the shard, batch or threads.
+pub fn identification_noise_seed(seed: u64, case: u64) -> u64 {
+    super::sampling::key(seed, super::sampling::domain::IDENTIFICATION_NOISE, case)
 }
 
 fn default_sampling() -> Sampling {
@@ -462,6 +502,9 @@ pub struct Plan {
     pub hash: String,
     /// The canonical definition (JSON).
     pub canonical: serde_json::Value,
+    /// `[study.monte_carlo] predictors` (empty: one run per case, the base scenario's
+    /// predictor).
+    pub predictors: Vec<PredictorKind>,
     design: Option<Design>,
     base_assumed_set: bool,
 }
@@ -479,6 +522,9 @@ pub struct CaseInstance {
     pub values: Vec<Value>,
     /// The Saltelli matrix of the row (`A`, `B`, `AB<i>`), for Sobol' sensitivity designs.
     pub matrix: Option<String>,
+    /// The predictor of this run, in a study with `predictors` (its `identified` model is
+    /// filled in by the runner, which runs the experiment).
+    pub predictor: Option<PredictorKind>,
 }
 
 fn parse_target(
@@ -1176,6 +1222,59 @@ fn check_predictor_frequencies(
     Ok(())
 }
 
+/// `[study.monte_carlo] predictors`: each listed once; an MMC base scenario; `identified`
+/// only with the base scenario's `[mmc.identification]`; every frequency and damping
+/// parameter on the truth (each predictor then knows the draws as it says).
+fn check_predictors(
+    predictors: &[PredictorKind],
+    params: &[Param],
+    base: &Study,
+    base_case: &CaseSpec,
+    scenario_path: &Path,
+    place: &str,
+) -> Result<()> {
+    let field = |k: &str| format!("{place}: study.monte_carlo.{k}");
+    for (i, p) in predictors.iter().enumerate() {
+        if predictors[..i].contains(p) {
+            return Err(Error::input(
+                field(&format!("predictors[{i}]")),
+                format!("`{}` is listed twice", p.name()),
+            ));
+        }
+        if *p == PredictorKind::Identified && base.identification.is_none() {
+            return Err(Error::input(
+                field(&format!("predictors[{i}]")),
+                format!(
+                    "\"identified\" needs an identification experiment: the base scenario {} has no [mmc.identification] (with mmc.predictor = \"identified\")",
+                    scenario_path.display()
+                ),
+            ));
+        }
+    }
+    if !predictors.is_empty() && base_case.compensation != Compensation::Mmc {
+        return Err(Error::input(
+            field("predictors"),
+            "compare MMC predictors: the base scenario needs mmc.compensation = \"mmc\"",
+        ));
+    }
+    for (i, p) in params.iter().enumerate().filter(|_| !predictors.is_empty()) {
+        let on = match &p.target {
+            Target::Frequency { model, .. } | Target::Damping { model, .. } => *model,
+            _ => continue,
+        };
+        if on != Which::Truth {
+            return Err(Error::input(
+                field(&format!("parameter[{i}].model")),
+                format!(
+                    "`{}`: with predictors, frequency and damping parameters perturb the truth (model = \"truth\" or perturb = \"truth\"); each predictor knows the draws as its name says",
+                    p.label
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The number of cases (the grid's size, the Monte Carlo samples, or `n (k + 2)` for a
 /// Saltelli design over `k` parameters) and the sampling design of a Monte Carlo study.
 fn case_count(kind: &Kind, params: &[Param], place: &str) -> Result<(u64, Option<Design>)> {
@@ -1255,7 +1354,16 @@ impl Plan {
         let (scenario, scenario_path) = base_scenario(&file, path, &place)?;
         let s = &file.study;
         check_statistics(s, &place)?;
-        let (base, base_case) = from_scenario(&scenario, &scenario_path)?;
+        let predictors = s
+            .monte_carlo
+            .as_ref()
+            .map(|m| m.predictors.clone())
+            .unwrap_or_default();
+        // With predictors, the experiment runs on each case's truth, never on the nominal one.
+        let (base, base_case) = match predictors.is_empty() {
+            true => from_scenario(&scenario, &scenario_path)?,
+            false => from_scenario_deferred(&scenario, &scenario_path)?,
+        };
         let r = Resolve {
             model: &base.truth,
             locked: &base.locked,
@@ -1265,6 +1373,7 @@ impl Plan {
         let (kind, params) = resolve_params(s, &r, &place)?;
         check_unique_columns(&params, &place)?;
         check_predictor_frequencies(&params, &base_case, &scenario, &place)?;
+        check_predictors(&predictors, &params, &base, &base_case, &scenario_path, &place)?;
         let (n_cases, design) = case_count(&kind, &params, &place)?;
         let name = if file.name.is_empty() {
             base.name.clone()
@@ -1287,6 +1396,7 @@ impl Plan {
             confidence: s.confidence,
             hash,
             canonical,
+            predictors,
             design,
         })
     }
@@ -1387,19 +1497,47 @@ impl Plan {
             .unwrap_or(self.base.truth.zeta[i])
     }
 
-    /// Case `index` (`index < n_cases`).
+    /// Case `index` (`index < n_cases`) with the base scenario's predictor.
     pub fn case(&self, index: u64) -> Result<CaseInstance> {
+        self.case_with(index, None)
+    }
+
+    /// Case `index` with `predictor` (a study with `predictors`): the same truth whatever
+    /// the predictor; [`PredictorKind::Perfect`] applies the truth's frequency and damping
+    /// draws to the predictor as `perturb = "both"` does, the others leave it nominal (the
+    /// runner gives [`PredictorKind::Identified`] its identified model).
+    pub fn predictor_case(&self, index: u64, predictor: PredictorKind) -> Result<CaseInstance> {
+        self.case_with(index, Some(predictor))
+    }
+
+    /// The runs of case `index`: one per predictor of `predictors`, else the one case.
+    pub fn case_runs(&self, index: u64) -> Result<Vec<CaseInstance>> {
+        match self.predictors.is_empty() {
+            true => Ok(vec![self.case(index)?]),
+            false => self
+                .predictors
+                .iter()
+                .map(|&p| self.predictor_case(index, p))
+                .collect(),
+        }
+    }
+
+    fn case_with(&self, index: u64, predictor: Option<PredictorKind>) -> Result<CaseInstance> {
+        // Perfect knowledge: the truth's draws reach the predictor (as `perturb = "both"`).
+        let model_of = |w: Which| match (predictor, w) {
+            (Some(PredictorKind::Perfect), Which::Truth) => Which::Both,
+            _ => w,
+        };
         let (values, matrix) = self.values(index);
         let mut spec = self.base_case.clone();
         let n_modes = self.base.truth.n_modes();
         // A truth-only damping change leaves the predictor at its nominal damping (which
         // otherwise follows the truth's).
         for p in &self.params {
-            if let Target::Damping {
-                model: Which::Truth,
-                modes,
-            } = &p.target
-            {
+            if let Target::Damping { model, modes } = &p.target {
+                if model_of(*model) != Which::Truth {
+                    continue;
+                }
                 match modes {
                     None => {
                         if spec.predictor_damping.is_none() {
@@ -1449,6 +1587,7 @@ impl Plan {
             }
             match &p.target {
                 Target::Frequency { model, modes } => {
+                    let model = &model_of(*model);
                     for (k, &m) in modes.iter().enumerate() {
                         let f = value_of(k);
                         if matches!(model, Which::Truth | Which::Both) {
@@ -1471,8 +1610,8 @@ impl Plan {
                         }
                     }
                 }
-                Target::Damping { model, modes } => match modes {
-                    None => {
+                Target::Damping { model, modes } => match (model_of(*model), modes) {
+                    (model, None) => {
                         let z = value_of(0);
                         if matches!(model, Which::Truth | Which::Both) {
                             spec.truth_damping = Some(z);
@@ -1483,7 +1622,7 @@ impl Plan {
                             spec.predictor_mode_damping.clear();
                         }
                     }
-                    Some(ms) => {
+                    (model, Some(ms)) => {
                         for (k, &m) in ms.iter().enumerate() {
                             let z = value_of(k);
                             if matches!(model, Which::Truth | Which::Both) {
@@ -1530,6 +1669,7 @@ impl Plan {
             spec,
             values,
             matrix,
+            predictor,
         })
     }
 
@@ -1623,6 +1763,9 @@ impl Plan {
 /// Builds a [`Study`] for a group of study-level values.
 pub fn build_group_study(plan: &Plan, group: &[u64]) -> Result<Study> {
     let sc = plan.group_scenario(group);
-    let (study, _) = from_scenario(&sc, &plan.scenario_path)?;
+    let (study, _) = match plan.predictors.is_empty() {
+        true => from_scenario(&sc, &plan.scenario_path)?,
+        false => from_scenario_deferred(&sc, &plan.scenario_path)?,
+    };
     Ok(study)
 }

@@ -96,8 +96,73 @@ fn safe(s: &str) -> String {
         .collect()
 }
 
+/// The empirical CDF of the finite values of `v`: sorted values and `(i + 1) / n`.
+fn empirical_cdf(v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut x: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    x.sort_by(f64::total_cmp);
+    let n = x.len().max(1) as f64;
+    let y: Vec<f64> = (0..x.len()).map(|i| (i as f64 + 1.0) / n).collect();
+    (x, y)
+}
+
+/// The figures of a predictor comparison: per axis and window, `cdf_predictors_<axis>_<w>s.svg`
+/// with the compensated jitter's empirical CDF of each predictor and the uncompensated one
+/// (the same truths under every predictor).
+fn predictor_figures(dir: &Path, spec: &SummarySpec, t: &Table) -> Result<()> {
+    let split = super::summary::PredictorTables::split(spec, t);
+    let column = |tab: &Table, name: &str| -> Option<Vec<f64>> {
+        let rows: Vec<usize> = match spec.saltelli_k {
+            // The row's matrix label is column 1 once the predictor column is removed.
+            Some(_) => (0..tab.rows.len())
+                .filter(|&i| matches!(tab.rows[i][1].as_str(), "A" | "B"))
+                .collect(),
+            None => (0..tab.rows.len()).collect(),
+        };
+        let c = tab.col(name)?;
+        Some(
+            rows.iter()
+                .map(|&i| tab.rows[i][c].parse::<f64>().unwrap_or(f64::NAN))
+                .collect(),
+        )
+    };
+    for axis in &spec.axes {
+        for w in &spec.windows {
+            let w = fmt_num(*w);
+            let mut curves: Vec<(String, (Vec<f64>, Vec<f64>))> = Vec::new();
+            for (p, _, tab) in &split.parts {
+                if let Some(c) = column(tab, &format!("{axis}_compensated_{w}s")) {
+                    curves.push((format!("MMC, {p} predictor"), empirical_cdf(&c)));
+                }
+            }
+            if let Some((_, _, tab)) = split.parts.first() {
+                if let Some(u) = column(tab, &format!("{axis}_uncompensated_{w}s")) {
+                    curves.push(("uncompensated".into(), empirical_cdf(&u)));
+                }
+            }
+            if curves.is_empty() {
+                continue;
+            }
+            let series: Vec<Series<'_>> = curves
+                .iter()
+                .map(|(label, (x, y))| Series { label, x, y })
+                .collect();
+            line_plot(
+                &dir.join(format!("cdf_predictors_{}_{w}s.svg", safe(axis))),
+                &format!("{}: {axis}, {w} s window", spec.name),
+                "peak-to-peak jitter [arcsec]",
+                "fraction of cases <= x",
+                &series,
+            )?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes the figures of a study.
 pub fn write_figures(dir: &Path, spec: &SummarySpec, t: &Table) -> Result<()> {
+    if !spec.predictors.is_empty() {
+        return predictor_figures(dir, spec, t);
+    }
     let rows: Vec<usize> = match spec.saltelli_k {
         Some(_) => (0..t.rows.len())
             .filter(|&i| matches!(t.rows[i][1].as_str(), "A" | "B"))

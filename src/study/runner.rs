@@ -22,9 +22,13 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
 use crate::mmc::pipeline::{CaseSpec, HistorySink, StageBackends, Study};
+use crate::model::ModalModel;
 use crate::scenario::Compensation;
 
-use super::definition::{build_group_study, fmt_num, CaseInstance, Kind, Plan};
+use super::definition::{
+    build_group_study, fmt_num, identification_noise_seed, CaseInstance, Kind, Plan,
+    PredictorKind,
+};
 use super::summary::{write_outputs, Requirement, SummarySpec, Table};
 
 /// Format tag of `study.json`.
@@ -197,6 +201,9 @@ pub struct RunReport {
 /// The `cases.csv` header of a plan.
 pub fn header(plan: &Plan) -> Vec<String> {
     let mut h = vec!["case".to_string()];
+    if !plan.predictors.is_empty() {
+        h.push("predictor".into());
+    }
     if plan.saltelli_k().is_some() {
         h.push("matrix".into());
     }
@@ -311,9 +318,11 @@ pub fn batch_size(plan: &Plan, opts: &RunOptions) -> Result<usize> {
     } else {
         los_bytes(&plan.base)
     };
-    let per = (plan.base.bytes_per_case() + ecss).max(1);
+    // Each case may bring an uncompensated twin: two runs per case, one per predictor and
+    // the twin with `predictors`.
+    let runs = 1 + plan.predictors.len().max(1) as u64;
+    let per = runs * (plan.base.bytes_per_case() + ecss).max(1) / 2;
     let mem = opts.memory_bytes.unwrap_or_else(default_memory);
-    // Each case may bring an uncompensated twin: two runs per case.
     let fit = (mem / (2 * per)) as usize;
     let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
     if fit == 0 {
@@ -336,6 +345,11 @@ pub fn batch_size(plan: &Plan, opts: &RunOptions) -> Result<usize> {
             ),
         )),
         Some(b) => Ok(b.max(1)),
+        // Identification experiments dominate (a minute or more each): a batch of one per
+        // worker thread runs them in parallel and keeps each chunk, so a resume loses little.
+        None if plan.predictors.contains(&PredictorKind::Identified) => {
+            Ok(fit.min(rayon::current_num_threads().max(1)))
+        }
         None => Ok(fit.min(DEFAULT_BATCH_CAP)),
     }
 }
@@ -404,6 +418,9 @@ fn group_specs(
 /// uncompensated, compensated and reduction columns, then the ECSS indices `own`.
 fn case_row(c: &CaseInstance, unc: &Jitter, cmp: &Jitter, own: &[f64]) -> Vec<String> {
     let mut row = vec![c.index.to_string()];
+    if let Some(p) = c.predictor {
+        row.push(p.name().to_string());
+    }
     if let Some(m) = &c.matrix {
         row.push(m.clone());
     }
@@ -417,6 +434,113 @@ fn case_row(c: &CaseInstance, unc: &Jitter, cmp: &Jitter, own: &[f64]) -> Vec<St
     }
     row.extend(own.iter().map(|v| fmt_num(*v)));
     row
+}
+
+/// Builds (and caches) the [`Study`] of a group of study-level values, unless the group is
+/// empty (the plan's base study) or cached; `index` is a case of the group, for errors.
+fn ensure_group_study(plan: &Plan, cache: &mut Cache, group: &[u64], index: u64) -> Result<()> {
+    if group.is_empty() || cache.studies.contains_key(group) {
+        return Ok(());
+    }
+    if cache.studies.len() >= 8 {
+        cache.studies.clear();
+    }
+    let s = build_group_study(plan, group).map_err(|e| {
+        Error::input(
+            format!("{}: case {index}", plan.path.display()),
+            format!("the study-level parameters give no valid study: {e}"),
+        )
+    })?;
+    cache.studies.insert(group.to_vec(), s);
+    Ok(())
+}
+
+/// Gives every [`PredictorKind::Identified`] run of `cases` its predictor: the base
+/// scenario's `[mmc.identification]` experiment on the run's own truth with the case's own
+/// noise seed ([`identification_noise_seed`]), on the CPU backend in f64 (as `mmcsim run`),
+/// the runs in parallel. `progress(k)` after the `k`-th finished experiment (on this thread:
+/// reports need not be thread-safe); an error from it stops the experiments not yet started.
+fn identify_runs(
+    plan: &Plan,
+    cases: &mut [CaseInstance],
+    cache: &mut Cache,
+    progress: &mut dyn FnMut(usize) -> Result<()>,
+) -> Result<()> {
+    use rayon::prelude::*;
+    let jobs: Vec<usize> = (0..cases.len())
+        .filter(|&i| cases[i].predictor == Some(PredictorKind::Identified))
+        .collect();
+    for &i in &jobs {
+        ensure_group_study(plan, cache, &cases[i].group, cases[i].index)?;
+    }
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let (cache, runs) = (&*cache, &*cases);
+    let identify = |i: usize| -> Result<ModalModel> {
+        crate::cancel::check()?;
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            // Never seen: the progress report's own error is returned first.
+            return Err(Error::input("progress", "stopped"));
+        }
+        let c = &runs[i];
+        let study = match c.group.is_empty() {
+            true => &plan.base,
+            false => &cache.studies[&c.group],
+        };
+        let seed = study.identification.as_ref().map_or(0, |p| p.seed);
+        let backend = crate::backend::CpuBackend::new(crate::backend::Precision::F64, None);
+        let (model, _) = study
+            .identified_predictor_seeded(
+                &c.spec,
+                &backend,
+                identification_noise_seed(seed, c.index),
+            )
+            .map_err(|e| case_error(plan, c.index, e))?;
+        Ok(model)
+    };
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
+    let (models, reported) = std::thread::scope(|scope| {
+        let worker = scope.spawn(move || {
+            jobs.par_iter()
+                .map_with(tx, |tx, &i| {
+                    let r = identify(i);
+                    let _ = tx.send(());
+                    (i, r)
+                })
+                .collect::<Vec<_>>()
+        });
+        // Every sender is dropped when the experiments are done: the loop then ends.
+        let mut reported = Ok(());
+        let mut done = 0;
+        while rx.recv().is_ok() {
+            done += 1;
+            if reported.is_ok() {
+                reported = progress(done);
+                if reported.is_err() {
+                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        }
+        let models = worker
+            .join()
+            .unwrap_or_else(|p| std::panic::resume_unwind(p));
+        (models, reported)
+    });
+    reported?;
+    for (i, m) in models {
+        cases[i].spec.identified = Some(std::sync::Arc::new(m?));
+    }
+    Ok(())
+}
+
+/// An input error of case `index`'s run, placed in the study file and case.
+fn case_error(plan: &Plan, index: u64, e: Error) -> Error {
+    match e {
+        Error::Input { place, what } => Error::Input {
+            place: format!("{}: case {index}: {place}", plan.path.display()),
+            what,
+        },
+        other => other,
+    }
 }
 
 /// Runs `cases` (one batch) and returns their CSV rows.
@@ -436,18 +560,7 @@ fn run_batch(
     let ecss = !plan.ecss_request().metrics.is_empty();
     let mut twin_keys: Vec<String> = vec![String::new(); cases.len()];
     for (group, members) in groups {
-        if !group.is_empty() && !cache.studies.contains_key(&group) {
-            if cache.studies.len() >= 8 {
-                cache.studies.clear();
-            }
-            let s = build_group_study(plan, &group).map_err(|e| {
-                Error::input(
-                    format!("{}: case {}", plan.path.display(), cases[members[0]].index),
-                    format!("the study-level parameters give no valid study: {e}"),
-                )
-            })?;
-            cache.studies.insert(group.clone(), s);
-        }
+        ensure_group_study(plan, cache, &group, cases[members[0]].index)?;
         let study = if group.is_empty() {
             &plan.base
         } else {
@@ -548,8 +661,13 @@ fn parse_chunk_name(name: &str) -> Option<(u64, u64)> {
 }
 
 /// The finished chunks of `dir/chunks`: `(first, last, path)` sorted, after deleting stale
-/// temporaries; each is checked against `header` and its case range.
-pub fn finished_chunks(dir: &Path, header: &[String]) -> Result<Vec<(u64, u64, PathBuf)>> {
+/// temporaries; each is checked against `header` and its case range (`runs` rows per case,
+/// consecutive: one per predictor of `[study.monte_carlo] predictors`, else 1).
+pub fn finished_chunks(
+    dir: &Path,
+    header: &[String],
+    runs: usize,
+) -> Result<Vec<(u64, u64, PathBuf)>> {
     let cdir = dir.join("chunks");
     let mut out = Vec::new();
     let entries = match std::fs::read_dir(&cdir) {
@@ -587,11 +705,12 @@ pub fn finished_chunks(dir: &Path, header: &[String]) -> Result<Vec<(u64, u64, P
                 "its columns differ from this study's",
             ));
         }
-        let ok = rows.len() as u64 == b - a + 1
-            && rows
-                .iter()
-                .zip(*a..=*b)
-                .all(|(r, i)| r.first().map(|s| s.as_str()) == Some(i.to_string().as_str()));
+        let runs = runs.max(1);
+        let ok = rows.len() as u64 == (b - a + 1) * runs as u64
+            && rows.iter().enumerate().all(|(j, r)| {
+                let i = a + (j / runs) as u64;
+                r.first().map(|s| s.as_str()) == Some(i.to_string().as_str())
+            });
         if !ok {
             return Err(Error::input(
                 p.display().to_string(),
@@ -629,6 +748,7 @@ pub fn summary_spec(plan: &Plan) -> SummarySpec {
         sensitivity,
         saltelli_k: plan.saltelli_k(),
         n_cases: plan.n_cases,
+        predictors: plan.predictors.iter().map(|p| p.name().to_string()).collect(),
     }
 }
 
@@ -639,7 +759,8 @@ pub fn run_study(plan: &Plan, backend: StageBackends<'_>, opts: &RunOptions) -> 
     let hdr = header(plan);
     let meta = study_meta(plan, &backend, opts, &range);
     open_run_dir(dir, &meta, plan, opts)?;
-    let pending = pending_cases(dir, &hdr, &range)?;
+    let runs = plan.predictors.len().max(1);
+    let pending = pending_cases(dir, &hdr, &range, runs)?;
     let batch = batch_size(plan, opts)?;
     let total = range.end - range.start;
     let todo: u64 = pending.iter().map(|r| r.end - r.start).sum();
@@ -656,8 +777,8 @@ pub fn run_study(plan: &Plan, backend: StageBackends<'_>, opts: &RunOptions) -> 
     )?;
     let seconds = t0.elapsed().as_secs_f64();
     // Assemble from the chunk files (the same path a resume or a merge takes).
-    let chunks = finished_chunks(dir, &hdr)?;
-    let mut rows = Vec::with_capacity(total as usize);
+    let chunks = finished_chunks(dir, &hdr, runs)?;
+    let mut rows = Vec::with_capacity(total as usize * runs);
     for (_, _, p) in &chunks {
         rows.extend(read_csv(p)?.1);
     }
@@ -752,8 +873,13 @@ fn open_run_dir(dir: &Path, meta: &StudyMeta, plan: &Plan, opts: &RunOptions) ->
 }
 
 /// The cases of `range` without a finished chunk, in runs of consecutive indices.
-fn pending_cases(dir: &Path, hdr: &[String], range: &Range<u64>) -> Result<Vec<Range<u64>>> {
-    let done = finished_chunks(dir, hdr)?;
+fn pending_cases(
+    dir: &Path,
+    hdr: &[String],
+    range: &Range<u64>,
+    runs: usize,
+) -> Result<Vec<Range<u64>>> {
+    let done = finished_chunks(dir, hdr, runs)?;
     for (a, b, p) in &done {
         if *a < range.start || *b >= range.end {
             return Err(Error::input(
@@ -808,14 +934,32 @@ fn run_pending(
             // Stop between chunks when asked (the pipeline also stops within a batch).
             crate::cancel::check()?;
             let e = (s + batch as u64).min(r.end);
-            let cases = (s..e).map(|i| plan.case(i)).collect::<Result<Vec<_>>>()?;
-            let steps = plan.base.steps.max(1) as u64;
-            let mut tick = |done: usize| match &progress {
+            let mut cases = Vec::with_capacity((e - s) as usize * plan.predictors.len().max(1));
+            for i in s..e {
+                cases.extend(plan.case_runs(i)?);
+            }
+            // With identified runs, their experiments (a minute or more each) fill the first
+            // half of the batch's share of the bar and the simulation the second.
+            let ids = cases
+                .iter()
+                .filter(|c| c.predictor == Some(PredictorKind::Identified))
+                .count();
+            let sim_from = if ids > 0 { 0.5 } else { 0.0 };
+            let report = |frac: f64| match &progress {
                 Some(p) => {
-                    p.set(finished + (e - s) * (done as u64).min(steps) / steps);
+                    p.set(finished + ((e - s) as f64 * frac.clamp(0.0, 1.0)) as u64);
                     p.check()
                 }
                 None => Ok(()),
+            };
+            if ids > 0 {
+                identify_runs(plan, &mut cases, &mut cache, &mut |k| {
+                    report(0.5 * k as f64 / ids as f64)
+                })?;
+            }
+            let steps = plan.base.steps.max(1);
+            let mut tick = |done: usize| {
+                report(sim_from + (1.0 - sim_from) * done.min(steps) as f64 / steps as f64)
             };
             let rows = run_batch(plan, backend, &cases, &mut cache, &mut tick)?;
             let path = opts.out.join("chunks").join(chunk_name(s, e - 1));
@@ -909,11 +1053,12 @@ pub fn merge(dirs: &[PathBuf], out: &Path, requirements: &[Requirement]) -> Resu
                 "its columns differ from study.json",
             ));
         }
-        if r.len() as u64 != metas[i].cases[1] - metas[i].cases[0] {
+        let runs = first.summary.predictors.len().max(1) as u64;
+        if r.len() as u64 != (metas[i].cases[1] - metas[i].cases[0]) * runs {
             return Err(Error::input(
                 p.display().to_string(),
                 format!(
-                    "holds {} rows, the shard has {} cases",
+                    "holds {} rows, the shard has {} cases of {runs} row(s)",
                     r.len(),
                     metas[i].cases[1] - metas[i].cases[0]
                 ),

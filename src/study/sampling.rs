@@ -94,6 +94,9 @@ pub(crate) mod domain {
     pub const SOBOL_INIT: u64 = 6;
     /// Reaction-wheel harmonic phases, one stream per wheel (src/disturbance/wheel.rs).
     pub const WHEEL_PHASE: u64 = 7;
+    /// Sensor noise of the identification experiment of each Monte Carlo truth sample
+    /// (`[study.monte_carlo] predictors`, src/study/definition.rs).
+    pub const IDENTIFICATION_NOISE: u64 = 8;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -48,6 +48,53 @@ pub struct SummarySpec {
     pub saltelli_k: Option<usize>,
     /// Cases of the whole study.
     pub n_cases: u64,
+    /// `[study.monte_carlo] predictors` (empty: one row per case). With predictors,
+    /// `cases.csv` holds one row per case and predictor, the predictor in column 1, and the
+    /// statistics are computed per predictor ([`PredictorTables`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub predictors: Vec<String>,
+}
+
+/// The rows of each predictor of a table with a `predictor` column, as the table and spec of
+/// a study without predictors (the column removed): the statistics, requirements,
+/// sensitivity and figures of each predictor are exactly those of a study of its runs alone.
+pub struct PredictorTables {
+    /// `(predictor, spec, table)` in the order of [`SummarySpec::predictors`].
+    pub parts: Vec<(String, SummarySpec, Table)>,
+}
+
+impl PredictorTables {
+    /// Splits `t` by its predictor column (column 1).
+    pub fn split(spec: &SummarySpec, t: &Table) -> PredictorTables {
+        let drop = |r: &[String]| -> Vec<String> {
+            r.iter()
+                .enumerate()
+                .filter(|(c, _)| *c != 1)
+                .map(|(_, v)| v.clone())
+                .collect()
+        };
+        let mut sub = spec.clone();
+        sub.predictors.clear();
+        sub.header = drop(&spec.header);
+        let parts = spec
+            .predictors
+            .iter()
+            .map(|p| {
+                let rows = t
+                    .rows
+                    .iter()
+                    .filter(|r| r.get(1) == Some(p))
+                    .map(|r| drop(r))
+                    .collect();
+                let table = Table {
+                    header: sub.header.clone(),
+                    rows,
+                };
+                (p.clone(), sub.clone(), table)
+            })
+            .collect();
+        PredictorTables { parts }
+    }
 }
 
 /// A case table: header and rows of text.
@@ -379,8 +426,77 @@ fn stat_rows(spec: &SummarySpec, t: &Table) -> Vec<usize> {
     }
 }
 
-/// The summary of a case table.
+/// The P90 ratios of a predictor comparison: per compensated column, identified over
+/// perfect and model (nominal) over identified, where both predictors are in the study.
+fn p90_ratios(per: &[(String, serde_json::Value)]) -> Vec<serde_json::Value> {
+    let p90 = |pred: &str, metric: &str| -> Option<f64> {
+        let (_, s) = per.iter().find(|(p, _)| p == pred)?;
+        s["metrics"]
+            .as_array()?
+            .iter()
+            .find(|m| m["metric"] == metric)?["p90"]["value"]
+            .as_f64()
+    };
+    let Some((_, first)) = per.first() else {
+        return Vec::new();
+    };
+    let metrics: Vec<String> = first["metrics"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|m| m["metric"].as_str())
+        .filter(|m| m.contains("_compensated_"))
+        .map(String::from)
+        .collect();
+    let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => serde_json::json!(a / b),
+        _ => serde_json::Value::Null,
+    };
+    metrics
+        .iter()
+        .map(|m| {
+            serde_json::json!({
+                "metric": m,
+                "identified_over_perfect": ratio(p90("identified", m), p90("perfect", m)),
+                "model_over_identified": ratio(p90("model", m), p90("identified", m)),
+            })
+        })
+        .collect()
+}
+
+/// The summary of a case table: with predictors, each predictor's summary
+/// ([`PredictorTables`]) and the P90 ratios between them.
 pub fn summarize(
+    spec: &SummarySpec,
+    t: &Table,
+    requirements: &[Requirement],
+) -> Result<serde_json::Value> {
+    if spec.predictors.is_empty() {
+        return summarize_one(spec, t, requirements);
+    }
+    let split = PredictorTables::split(spec, t);
+    let mut per = Vec::new();
+    for (p, s, tab) in &split.parts {
+        per.push((p.clone(), summarize_one(s, tab, requirements)?));
+    }
+    Ok(serde_json::json!({
+        "name": spec.name,
+        "kind": spec.kind,
+        "cases": split.parts.first().map_or(0, |(_, _, tab)| tab.rows.len()),
+        "runs": t.rows.len(),
+        "unit": "arcsec (peak-to-peak jitter); reduction = uncompensated / compensated",
+        "confidence": spec.confidence,
+        "bootstrap_resamples": spec.bootstrap,
+        "p90_ratios": p90_ratios(&per),
+        "predictors": per
+            .iter()
+            .map(|(p, s)| serde_json::json!({ "predictor": p, "summary": s }))
+            .collect::<Vec<_>>(),
+    }))
+}
+
+/// The summary of a case table without predictors.
+fn summarize_one(
     spec: &SummarySpec,
     t: &Table,
     requirements: &[Requirement],
@@ -558,8 +674,41 @@ fn est(e: &serde_json::Value) -> String {
     )
 }
 
-/// The summary as text.
+/// The summary as text: with predictors, each predictor's, then the P90 ratios.
 pub fn summary_text(spec: &SummarySpec, s: &serde_json::Value, t: &Table) -> String {
+    if spec.predictors.is_empty() {
+        return summary_text_one(spec, s, t);
+    }
+    let split = PredictorTables::split(spec, t);
+    let mut out = String::new();
+    for ((p, sub, tab), ps) in split
+        .parts
+        .iter()
+        .zip(s["predictors"].as_array().into_iter().flatten())
+    {
+        out += &format!("=== PREDICTOR {p} ===\n");
+        out += &summary_text_one(sub, &ps["summary"], tab);
+        out += "\n";
+    }
+    out += "P90 RATIOS (compensated jitter)\n";
+    out += &format!(
+        "  {:<40} {:>22} {:>22}\n",
+        "metric", "identified/perfect", "model/identified"
+    );
+    let f = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.4}"));
+    for r in s["p90_ratios"].as_array().into_iter().flatten() {
+        out += &format!(
+            "  {:<40} {:>22} {:>22}\n",
+            r["metric"].as_str().unwrap_or(""),
+            f(&r["identified_over_perfect"]),
+            f(&r["model_over_identified"])
+        );
+    }
+    out
+}
+
+/// The summary text of a study without predictors.
+fn summary_text_one(spec: &SummarySpec, s: &serde_json::Value, t: &Table) -> String {
     let conf = (spec.confidence * 100.0).round();
     let mut out = format!(
         "{}\n{} study, {} cases ({} in the statistics); jitter = sliding-window peak-to-peak, arcsec\nestimate [{conf}% bootstrap interval, {} resamples]\n\n",

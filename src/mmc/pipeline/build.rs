@@ -19,8 +19,25 @@ use crate::jitter::WindowJitter;
 /// enough to keep the chunk buffers small.
 const CHUNK_WITHOUT_ACS_S: f64 = 0.1;
 
-/// Builds the study and the scenario's own case from a scenario file.
+/// Builds the study and the scenario's own case from a scenario file. With
+/// `[mmc] predictor = "identified"` the identification experiment runs on the scenario's own
+/// truth and the case carries the identified predictor.
 pub fn from_scenario(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
+    let (study, mut case) = from_scenario_deferred(sc, path)?;
+    if study.identification.is_some() {
+        // The experiment on the scenario's own truth, on the fast CPU backend in f64.
+        let backend = crate::backend::CpuBackend::new(crate::backend::Precision::F64, None);
+        let (model, _) = study.identified_predictor(&case, &backend)?;
+        case.identified = Some(std::sync::Arc::new(model));
+    }
+    Ok((study, case))
+}
+
+/// [`from_scenario`] without running the identification experiment: the study keeps its
+/// identification plan and the case its finite-element predictor (`identified` is `None`).
+/// For studies that run the experiment on each case's own truth
+/// (`[study.monte_carlo] predictors`), where the scenario's nominal truth is never used.
+pub fn from_scenario_deferred(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
     let place = path.display().to_string();
     let loaded = crate::io::model_files::load_model(&sc.model_path(path))?;
     let needs = Needs {
@@ -65,7 +82,7 @@ pub fn from_scenario(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
     let disturbance_rows: Vec<usize> = sampled.all.iter().map(|(r, _)| *r).collect();
     let identification =
         super::identified::plan(sc, path, truth, &rows, &disturbance_rows, &place)?;
-    let mut case = scenario_case(truth, sc, &place)?;
+    let case = scenario_case(truth, sc, &place)?;
     let name = if sc.name.is_empty() {
         place.clone()
     } else {
@@ -89,12 +106,6 @@ pub fn from_scenario(sc: &Scenario, path: &Path) -> Result<(Study, CaseSpec)> {
         locked,
         identification,
     };
-    if study.identification.is_some() {
-        // The experiment on the scenario's own truth, on the fast CPU backend in f64.
-        let backend = crate::backend::CpuBackend::new(crate::backend::Precision::F64, None);
-        let (model, _) = study.identified_predictor(&case, &backend)?;
-        case.identified = Some(std::sync::Arc::new(model));
-    }
     Ok((study, case))
 }
 

@@ -256,6 +256,19 @@ impl Study {
         case: &CaseSpec,
         backend: &dyn Backend,
     ) -> Result<(ModalModel, Identification)> {
+        let seed = self.identification.as_ref().map_or(0, |p| p.seed);
+        self.identified_predictor_seeded(case, backend, seed)
+    }
+
+    /// [`Study::identified_predictor`] with the sensor noise drawn from `noise_seed` instead
+    /// of the plan's `seed` (the excitation stays the plan's): a Monte Carlo study gives each
+    /// truth sample its own noise record (`study::definition::identification_noise_seed`).
+    pub fn identified_predictor_seeded(
+        &self,
+        case: &CaseSpec,
+        backend: &dyn Backend,
+        noise_seed: u64,
+    ) -> Result<(ModalModel, Identification)> {
         let plan = self.identification.as_ref().ok_or_else(|| {
             Error::input(
                 "mmc.predictor",
@@ -278,7 +291,7 @@ impl Study {
             excitation: plan.excitation.clone(),
             sensors: plan.sensors.clone(),
             acs,
-            seed: plan.seed,
+            seed: noise_seed,
         };
         let (record, ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
         let mut id = self.with_model_rigid_body(&predictor_model(&ident, &record, &truth));

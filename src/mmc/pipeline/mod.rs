@@ -50,7 +50,9 @@ use crate::model::{row_major, ModalModel, ModeSelection};
 use crate::scenario::{Compensation, FrequencyError};
 use crate::ARCSEC_PER_RAD;
 
-pub use build::{acs_design, from_scenario, jitter_json, jitter_table, run_cases};
+pub use build::{
+    acs_design, from_scenario, from_scenario_deferred, jitter_json, jitter_table, run_cases,
+};
 pub use history::{CaseHistory, HistoryCollector, HistorySink};
 pub use identified::IdentificationPlan;
 pub use rows::{Needs, OutputMap, Rows};
