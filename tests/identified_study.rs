@@ -104,7 +104,12 @@ fn write_study(dir: &Path, name: &str, text: &str) -> PathBuf {
 }
 
 fn run_study(study: &Path, out: &Path, extra: &[&str]) {
-    let mut args = vec!["study", study.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let mut args = vec![
+        "study",
+        study.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
     args.extend_from_slice(extra);
     ok(&mmcsim(&args));
 }
@@ -155,7 +160,11 @@ fn three_predictors_run_on_the_same_truths() {
         "both.toml",
         &(scenario(&model, false) + &monte_carlo("both", "")),
     );
-    let (o3, on, ob) = (d.path().join("o3"), d.path().join("on"), d.path().join("ob"));
+    let (o3, on, ob) = (
+        d.path().join("o3"),
+        d.path().join("on"),
+        d.path().join("ob"),
+    );
     run_study(&three, &o3, &["--batch", "3"]);
     run_study(&nominal, &on, &[]);
     run_study(&both, &ob, &[]);
@@ -180,14 +189,21 @@ fn three_predictors_run_on_the_same_truths() {
     );
     let ident = rows_of(&r3, "identified");
     for (i, r) in ident.iter().enumerate() {
-        assert_eq!(r[..cc], rn[i][..cc], "same truth draws and uncompensated twin");
+        assert_eq!(
+            r[..cc],
+            rn[i][..cc],
+            "same truth draws and uncompensated twin"
+        );
     }
     // The library's identification of case 1's truth and its MMC run.
     let plan = Plan::load(&three).unwrap();
     let cpu = CpuBackend::new(Precision::F64, None);
     let seed = plan.base.identification.as_ref().unwrap().seed;
     for i in [0u64, 3] {
-        let mut spec = plan.predictor_case(i, PredictorKind::Identified).unwrap().spec;
+        let mut spec = plan
+            .predictor_case(i, PredictorKind::Identified)
+            .unwrap()
+            .spec;
         let (m, _) = plan
             .base
             .identified_predictor_seeded(&spec, &cpu, identification_noise_seed(seed, i))

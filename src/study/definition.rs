@@ -1373,7 +1373,14 @@ impl Plan {
         let (kind, params) = resolve_params(s, &r, &place)?;
         check_unique_columns(&params, &place)?;
         check_predictor_frequencies(&params, &base_case, &scenario, &place)?;
-        check_predictors(&predictors, &params, &base, &base_case, &scenario_path, &place)?;
+        check_predictors(
+            &predictors,
+            &params,
+            &base,
+            &base_case,
+            &scenario_path,
+            &place,
+        )?;
         let (n_cases, design) = case_count(&kind, &params, &place)?;
         let name = if file.name.is_empty() {
             base.name.clone()

@@ -96,8 +96,11 @@ fn safe(s: &str) -> String {
         .collect()
 }
 
+/// An empirical CDF: sorted values and the fraction of values at or below each.
+type Cdf = (Vec<f64>, Vec<f64>);
+
 /// The empirical CDF of the finite values of `v`: sorted values and `(i + 1) / n`.
-fn empirical_cdf(v: &[f64]) -> (Vec<f64>, Vec<f64>) {
+fn empirical_cdf(v: &[f64]) -> Cdf {
     let mut x: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     x.sort_by(f64::total_cmp);
     let n = x.len().max(1) as f64;
@@ -128,7 +131,7 @@ fn predictor_figures(dir: &Path, spec: &SummarySpec, t: &Table) -> Result<()> {
     for axis in &spec.axes {
         for w in &spec.windows {
             let w = fmt_num(*w);
-            let mut curves: Vec<(String, (Vec<f64>, Vec<f64>))> = Vec::new();
+            let mut curves: Vec<(String, Cdf)> = Vec::new();
             for (p, _, tab) in &split.parts {
                 if let Some(c) = column(tab, &format!("{axis}_compensated_{w}s")) {
                     curves.push((format!("MMC, {p} predictor"), empirical_cdf(&c)));

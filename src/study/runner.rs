@@ -26,8 +26,7 @@ use crate::model::ModalModel;
 use crate::scenario::Compensation;
 
 use super::definition::{
-    build_group_study, fmt_num, identification_noise_seed, CaseInstance, Kind, Plan,
-    PredictorKind,
+    build_group_study, fmt_num, identification_noise_seed, CaseInstance, Kind, Plan, PredictorKind,
 };
 use super::summary::{write_outputs, Requirement, SummarySpec, Table};
 
@@ -748,7 +747,11 @@ pub fn summary_spec(plan: &Plan) -> SummarySpec {
         sensitivity,
         saltelli_k: plan.saltelli_k(),
         n_cases: plan.n_cases,
-        predictors: plan.predictors.iter().map(|p| p.name().to_string()).collect(),
+        predictors: plan
+            .predictors
+            .iter()
+            .map(|p| p.name().to_string())
+            .collect(),
     }
 }
 
