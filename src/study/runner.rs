@@ -457,7 +457,9 @@ fn ensure_group_study(plan: &Plan, cache: &mut Cache, group: &[u64], index: u64)
 /// Gives every [`PredictorKind::Identified`] run of `cases` its predictor: the base
 /// scenario's `[mmc.identification]` experiment on the run's own truth with the case's own
 /// noise seed ([`identification_noise_seed`]), on the CPU backend in f64 (as `mmcsim run`),
-/// the runs in parallel. `progress(k)` after the `k`-th finished experiment (on this thread:
+/// the runs in parallel. A case whose identified predictor is refused (its own ACS loop
+/// unstable, [`crate::mmc::pipeline::is_unstable_predictor`]) flies without MMC: its row's
+/// compensated jitter is the uncompensated one (the summary counts them). `progress(k)` after the `k`-th finished experiment (on this thread:
 /// reports need not be thread-safe); an error from it stops the experiments not yet started.
 fn identify_runs(
     plan: &Plan,
@@ -474,7 +476,7 @@ fn identify_runs(
     }
     let stop = std::sync::atomic::AtomicBool::new(false);
     let (cache, runs) = (&*cache, &*cases);
-    let identify = |i: usize| -> Result<ModalModel> {
+    let identify = |i: usize| -> Result<Option<ModalModel>> {
         crate::cancel::check()?;
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             // Never seen: the progress report's own error is returned first.
@@ -487,14 +489,23 @@ fn identify_runs(
         };
         let seed = study.identification.as_ref().map_or(0, |p| p.seed);
         let backend = crate::backend::CpuBackend::new(crate::backend::Precision::F64, None);
-        let (model, _) = study
-            .identified_predictor_seeded(
-                &c.spec,
-                &backend,
-                identification_noise_seed(seed, c.index),
-            )
-            .map_err(|e| case_error(plan, c.index, e))?;
-        Ok(model)
+        match study.identified_predictor_seeded(
+            &c.spec,
+            &backend,
+            identification_noise_seed(seed, c.index),
+        ) {
+            Ok((model, _)) => Ok(Some(model)),
+            // The mission could not fly this predictor: the case flies without MMC.
+            Err(e) if crate::mmc::pipeline::is_unstable_predictor(&e) => {
+                eprintln!(
+                    "{}: case {}: {e}; this case's identified run flies without MMC (compensated = uncompensated)",
+                    plan.path.display(),
+                    c.index
+                );
+                Ok(None)
+            }
+            Err(e) => Err(case_error(plan, c.index, e)),
+        }
     };
     let (tx, rx) = std::sync::mpsc::channel::<()>();
     let (models, reported) = std::thread::scope(|scope| {
@@ -526,7 +537,10 @@ fn identify_runs(
     });
     reported?;
     for (i, m) in models {
-        cases[i].spec.identified = Some(std::sync::Arc::new(m?));
+        match m? {
+            Some(m) => cases[i].spec.identified = Some(std::sync::Arc::new(m)),
+            None => cases[i].spec.compensation = Compensation::None,
+        }
     }
     Ok(())
 }

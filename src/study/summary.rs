@@ -464,6 +464,18 @@ fn p90_ratios(per: &[(String, serde_json::Value)]) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// Rows of `tab` that flew without MMC (every reduction exactly 1, compensated =
+/// uncompensated): an identified predictor refused for its unstable ACS loop (src/study/runner.rs).
+fn runs_without_mmc(tab: &Table) -> usize {
+    let red: Vec<usize> = (0..tab.header.len())
+        .filter(|&c| tab.header[c].contains("_reduction_"))
+        .collect();
+    tab.rows
+        .iter()
+        .filter(|r| !red.is_empty() && red.iter().all(|&c| r[c] == "1"))
+        .count()
+}
+
 /// The summary of a case table: with predictors, each predictor's summary
 /// ([`PredictorTables`]) and the P90 ratios between them.
 pub fn summarize(
@@ -476,8 +488,10 @@ pub fn summarize(
     }
     let split = PredictorTables::split(spec, t);
     let mut per = Vec::new();
+    let mut without = Vec::new();
     for (p, s, tab) in &split.parts {
         per.push((p.clone(), summarize_one(s, tab, requirements)?));
+        without.push(runs_without_mmc(tab));
     }
     Ok(serde_json::json!({
         "name": spec.name,
@@ -490,7 +504,8 @@ pub fn summarize(
         "p90_ratios": p90_ratios(&per),
         "predictors": per
             .iter()
-            .map(|(p, s)| serde_json::json!({ "predictor": p, "summary": s }))
+            .zip(&without)
+            .map(|((p, s), w)| serde_json::json!({ "predictor": p, "runs_without_mmc": w, "summary": s }))
             .collect::<Vec<_>>(),
     }))
 }
@@ -687,6 +702,12 @@ pub fn summary_text(spec: &SummarySpec, s: &serde_json::Value, t: &Table) -> Str
         .zip(s["predictors"].as_array().into_iter().flatten())
     {
         out += &format!("=== PREDICTOR {p} ===\n");
+        let w = ps["runs_without_mmc"].as_u64().unwrap_or(0);
+        if w > 0 {
+            out += &format!(
+                "{w} case(s) flew without MMC: the identified predictor's own ACS loop was unstable (compensated = uncompensated)\n"
+            );
+        }
         out += &summary_text_one(sub, &ps["summary"], tab);
         out += "\n";
     }
@@ -844,6 +865,37 @@ pub fn write_outputs(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A run without MMC is a row whose every reduction column is exactly 1; one differing
+    /// column (an MMC run) or a table without reduction columns counts none.
+    #[test]
+    fn runs_without_mmc_are_the_rows_with_every_reduction_one() {
+        let header: Vec<String> = [
+            "case",
+            "a_uncompensated_1s",
+            "a_compensated_1s",
+            "a_reduction_1s",
+            "a_reduction_9s",
+        ]
+        .map(String::from)
+        .to_vec();
+        let row = |r1: &str, r9: &str| ["0", "2", "2", r1, r9].map(String::from).to_vec();
+        let t = Table {
+            header: header.clone(),
+            rows: vec![
+                row("1", "1"),
+                row("1", "1.5"),
+                row("4.2", "1"),
+                row("1", "1"),
+            ],
+        };
+        assert_eq!(runs_without_mmc(&t), 2);
+        let plain = Table {
+            header: header[..3].to_vec(),
+            rows: vec![["0", "2", "2"].map(String::from).to_vec()],
+        };
+        assert_eq!(runs_without_mmc(&plain), 0);
+    }
 
     #[test]
     fn requirements_parse_and_reject_what_they_must() {

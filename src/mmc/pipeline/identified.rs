@@ -247,6 +247,16 @@ fn check_coverage(
     Ok(())
 }
 
+/// The start of the refusal of an identified predictor whose own ACS loop is unstable.
+const UNSTABLE_PREDICTOR: &str = "the identified predictor's ACS loop is unstable";
+
+/// Whether `e` is [`Study::identified_predictor`]'s refusal of an identified predictor whose
+/// own ACS loop is unstable (the data did not determine the modes well enough), as opposed to
+/// an error in the experiment's input: a study then flies that case without MMC.
+pub fn is_unstable_predictor(e: &Error) -> bool {
+    matches!(e, Error::Input { place, what } if place == "mmc.identification" && what.starts_with(UNSTABLE_PREDICTOR))
+}
+
 impl Study {
     /// Runs the identification experiment on `case`'s truth ([`Study::truth_model`]) with
     /// the ACS in the loop, on `backend`, and returns the predictor model on the truth's DOFs
@@ -342,7 +352,7 @@ impl Study {
         Err(Error::input(
             "mmc.identification",
             format!(
-                "the identified predictor's ACS loop is unstable (pole |z| = {:.6}; identified modes {}): the data do not determine the modes well enough; lengthen duration_s, lower the sensor noise or narrow band_hz",
+                "{UNSTABLE_PREDICTOR} (pole |z| = {:.6}; identified modes {}): the data do not determine the modes well enough; lengthen duration_s, lower the sensor noise or narrow band_hz",
                 cl.max_abs_z,
                 modes.join(", ")
             ),
@@ -399,6 +409,33 @@ impl Study {
             phi_out: nalgebra::DMatrix::from_fn(t.outputs.len(), n, |r, k| {
                 col(k, &id.phi_out, &t.phi_out, r)
             }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The refusal the study turns into a run without MMC is recognised, and nothing else
+    /// is: not another identification field's error, not a look-alike from another place.
+    #[test]
+    fn only_the_unstable_predictor_refusal_is_recognised() {
+        let refusal = Error::input(
+            "mmc.identification",
+            format!("{UNSTABLE_PREDICTOR} (pole |z| = 1.000001; identified modes 0.2 Hz): ..."),
+        );
+        assert!(is_unstable_predictor(&refusal));
+        for other in [
+            Error::input(
+                "mmc.identification.max_order",
+                "exceeds what the data support",
+            ),
+            Error::input("mmc.identification.sensors", UNSTABLE_PREDICTOR),
+            Error::input("mmc.identification", "needs at least one sensor"),
+            Error::Numerical(UNSTABLE_PREDICTOR.into()),
+        ] {
+            assert!(!is_unstable_predictor(&other), "{other}");
         }
     }
 }

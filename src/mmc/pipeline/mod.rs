@@ -54,7 +54,7 @@ pub use build::{
     acs_design, from_scenario, from_scenario_deferred, jitter_json, jitter_table, run_cases,
 };
 pub use history::{CaseHistory, HistoryCollector, HistorySink};
-pub use identified::IdentificationPlan;
+pub use identified::{is_unstable_predictor, IdentificationPlan};
 pub use rows::{Needs, OutputMap, Rows};
 
 use feedforward::FeedForward;
