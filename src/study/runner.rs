@@ -435,22 +435,42 @@ fn case_row(c: &CaseInstance, unc: &Jitter, cmp: &Jitter, own: &[f64]) -> Vec<St
     row
 }
 
+/// Studies the cache keeps beyond those one batch needs at once.
+const CACHED_STUDIES: usize = 8;
+
 /// Builds (and caches) the [`Study`] of a group of study-level values, unless the group is
 /// empty (the plan's base study) or cached; `index` is a case of the group, for errors.
 fn ensure_group_study(plan: &Plan, cache: &mut Cache, group: &[u64], index: u64) -> Result<()> {
-    if group.is_empty() || cache.studies.contains_key(group) {
-        return Ok(());
+    ensure_group_studies(plan, cache, &[(group, index)])
+}
+
+/// [`ensure_group_study`] for every `(group, case)` of `needed` at once: when they are all
+/// built, every one of them is in the cache (the identification experiments of a batch read
+/// their groups' studies in parallel). Room is made by dropping cached studies that are not
+/// needed, never one that is, so a batch of more groups than [`CACHED_STUDIES`] holds them all
+/// until the next call.
+fn ensure_group_studies(plan: &Plan, cache: &mut Cache, needed: &[(&[u64], u64)]) -> Result<()> {
+    let missing = needed
+        .iter()
+        .filter(|(g, _)| !g.is_empty() && !cache.studies.contains_key(*g))
+        .count();
+    if cache.studies.len() + missing > CACHED_STUDIES {
+        cache
+            .studies
+            .retain(|g, _| needed.iter().any(|(n, _)| *n == g.as_slice()));
     }
-    if cache.studies.len() >= 8 {
-        cache.studies.clear();
+    for &(group, index) in needed {
+        if group.is_empty() || cache.studies.contains_key(group) {
+            continue;
+        }
+        let s = build_group_study(plan, group).map_err(|e| {
+            Error::input(
+                format!("{}: case {index}", plan.path.display()),
+                format!("the study-level parameters give no valid study: {e}"),
+            )
+        })?;
+        cache.studies.insert(group.to_vec(), s);
     }
-    let s = build_group_study(plan, group).map_err(|e| {
-        Error::input(
-            format!("{}: case {index}", plan.path.display()),
-            format!("the study-level parameters give no valid study: {e}"),
-        )
-    })?;
-    cache.studies.insert(group.to_vec(), s);
     Ok(())
 }
 
@@ -471,9 +491,11 @@ fn identify_runs(
     let jobs: Vec<usize> = (0..cases.len())
         .filter(|&i| cases[i].predictor == Some(PredictorKind::Identified))
         .collect();
-    for &i in &jobs {
-        ensure_group_study(plan, cache, &cases[i].group, cases[i].index)?;
-    }
+    let needed: Vec<(&[u64], u64)> = jobs
+        .iter()
+        .map(|&i| (cases[i].group.as_slice(), cases[i].index))
+        .collect();
+    ensure_group_studies(plan, cache, &needed)?;
     let stop = std::sync::atomic::AtomicBool::new(false);
     let (cache, runs) = (&*cache, &*cases);
     let identify = |i: usize| -> Result<Option<ModalModel>> {

@@ -14,6 +14,7 @@ mod eos;
 mod f32_accuracy;
 mod fuzz_regressions;
 mod identified_predictor;
+mod identified_study;
 mod identify;
 mod interrupt;
 mod nastran;

@@ -417,3 +417,28 @@ fn summary_ratios_match_a_hand_computation_from_cases_csv() {
     let text = std::fs::read_to_string(out.join("summary.txt")).unwrap();
     assert!(text.contains("=== PREDICTOR identified ===") && text.contains("P90 RATIOS"));
 }
+
+/// A batch of more study-level groups than the runner caches studies (8): nine cases, each
+/// its own ACS design (`acs_bandwidth_hz` drawn), identified in one batch of 9, give the rows
+/// of the same study run one case a batch (where no batch holds two groups), bit for bit. The
+/// batch of 9 once lost its first groups' studies to the cache's eviction before its parallel
+/// experiments read them (a panic).
+#[test]
+fn a_batch_of_more_groups_than_the_cache_holds_identifies_every_case() {
+    let d = tempfile::tempdir().unwrap();
+    let model = small_eos(d.path());
+    let mc =
+        "[study]\nbootstrap = 10\n\n[study.monte_carlo]\nn = 9\nseed = 5\nsampling = \"random\"\n\
+              perturb = \"truth\"\npredictors = [\"identified\"]\n\n\
+              [[study.monte_carlo.parameter]]\nparameter = \"acs_bandwidth_hz\"\n\
+              distribution = \"uniform\"\nlower = 0.02\nupper = 0.04\n";
+    let study = write_study(d.path(), "groups.toml", &(scenario(&model, true) + mc));
+    let (wide, one) = (d.path().join("wide"), d.path().join("one"));
+    run_study(&study, &wide, &["--batch", "9"]);
+    run_study(&study, &one, &["--batch", "1"]);
+    let (hw, rw) = table(&wide.join("cases.csv"));
+    let (ho, ro) = table(&one.join("cases.csv"));
+    assert_eq!(hw, ho);
+    assert_eq!(rw.len(), 9);
+    assert_eq!(rw, ro);
+}
