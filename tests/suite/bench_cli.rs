@@ -1,14 +1,7 @@
 //! `mmcsim bench` end to end: the JSON object, its consistency, bad arguments, and a peak
 //! memory that does not grow with the run length.
 
-use std::process::{Command, Output};
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
-}
+use crate::common::mmcsim;
 
 fn bench_json(args: &[&str]) -> serde_json::Value {
     let mut all = vec!["bench", "--json", "--threads", "1"];

@@ -2,21 +2,12 @@
 //! bad-input case the core issue lists (one-line error naming the file and field,
 //! exit status 2, no panic, nothing half-written).
 
+use crate::common::{mmcsim, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use mmcsim::io::arrays::{read_npz_array, write_npz};
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// Asserts a clean user error: exit 2, one line on stderr containing every `needle`, no panic.
 fn assert_user_error(o: &Output, needles: &[&str]) {

@@ -8,28 +8,14 @@
 //! identification of that case's truth run through the pipeline; the summary's P90 and ratios
 //! equal a hand computation from `cases.csv`.
 
+use crate::common::{mmcsim, ok, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use mmcsim::backend::{CpuBackend, Precision};
 use mmcsim::io::model_files::{load_model, save_model};
 use mmcsim::study::definition::{identification_noise_seed, PredictorKind};
 use mmcsim::study::Plan;
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn ok(o: &Output) {
-    assert!(o.status.success(), "mmcsim failed: {}", stderr(o));
-}
 
 /// The EOS model cut to its rigid-body and gimbal modes (1-17) and modes 22 and 42 (the
 /// array modes MODIS-T excites most), saved in `dir`; mode 22 is mode 18 of the cut.

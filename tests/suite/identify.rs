@@ -11,8 +11,9 @@
 //! * the command: outputs loadable by the model loader, and every bad input one line, exit 2,
 //!   nothing written.
 
+use crate::common::mmcsim;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use nalgebra::DMatrix;
 
@@ -451,13 +452,6 @@ fn hand_built_records_of_bad_shape_are_refused() {
 }
 
 // ----- the command -----
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn write_csv(path: &Path, names: &[&str], t: &[f64], cols: &[Vec<f64>]) {
     let mut s = format!("t,{}\n", names.join(","));

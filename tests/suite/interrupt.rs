@@ -8,19 +8,14 @@
 //! The study is a 10-case sweep of MODIS-T over 30 s at dt = 5 ms (about 0.05 s a case), one
 //! case per chunk (`--batch 1`), so every test takes seconds.
 
+use crate::common::{mmcsim, ok, stderr};
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
 }
 
 fn spawn(args: &[&str]) -> Child {
@@ -30,14 +25,6 @@ fn spawn(args: &[&str]) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn mmcsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn ok(o: &Output) {
-    assert!(o.status.success(), "mmcsim failed: {}", stderr(o));
 }
 
 /// The uninterrupted run of `study` into `out`, one case a batch: its `cases.csv`, the

@@ -7,9 +7,11 @@
 //! Scenarios are the EOS A-1 MODIS-T case shortened to 20 s at dt = 2 ms (10,000 steps, 655
 //! modes), with `model` pointing at the absolute path of scenarios/eos-a1/model.
 
+use crate::common::{mmcsim, stderr};
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use mmcsim::acs::AcsBank;
 use mmcsim::backend::reference::ReferenceBackend;
@@ -20,17 +22,6 @@ use mmcsim::mmc::pipeline::from_scenario;
 use mmcsim::scenario::Scenario;
 use mmcsim::study::sha256::Sha256;
 use mmcsim::ARCSEC_PER_RAD;
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn model_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/eos-a1/model")

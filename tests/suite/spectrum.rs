@@ -12,6 +12,8 @@
 //! sampled input at `w + 2 pi n / dt` also alias onto `w` in the output samples, at
 //! `~(w dt)^2/(4 pi^2 n^2)` times a response `~(w dt / 2 pi n)^2` smaller: below 1e-9 here.
 
+use crate::common::mmcsim;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -326,13 +328,6 @@ fn check(fd: f64, v: f64, se: f64, what: &str) {
         fd * fd,
         diff / se
     );
-}
-
-fn mmcsim(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
 }
 
 /// Exit 2, one line on stderr holding every needle, no panic, no output directory.

@@ -2,19 +2,10 @@
 //! against their definitions on the written history, and every bad-input case of issue 14
 //! parts 1 and 3 (one line, exit status 2).
 
+use crate::common::{mmcsim, stderr};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn mmcsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mmcsim"))
-        .args(args)
-        .output()
-        .expect("run mmcsim")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Output;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
