@@ -323,7 +323,6 @@ pub fn identify(inputs: &Record, outputs: &Record, opts: &Options) -> Result<Ide
     check_shape(outputs)?;
     inputs.check_same_times(outputs)?;
     let settings = plan(inputs, outputs, opts)?;
-    let to_matrix = |r: &Record| DMatrix::from_fn(r.len(), r.names.len(), |k, c| r.columns[c][k]);
     let data = Data {
         u: to_matrix(inputs),
         y: to_matrix(outputs),
@@ -369,6 +368,37 @@ pub fn identify(inputs: &Record, outputs: &Record, opts: &Options) -> Result<Ide
         unconverged: refined.unconverged,
         warnings,
     })
+}
+
+/// A record's columns as a `[sample][column]` matrix.
+fn to_matrix(r: &Record) -> DMatrix<f64> {
+    DMatrix::from_fn(r.len(), r.names.len(), |k, c| r.columns[c][k])
+}
+
+/// The residues of `modes` (their poles held) refitted by least squares to the records, in
+/// their order: the linear step of the output-error fit ([`modal::linear_fit`]) at those
+/// poles alone. For a model that flies fewer modes than were identified (the MMC predictor,
+/// [`crate::mmc::pipeline`]): terms left out no longer stand in for part of the kept ones'
+/// response, and the terms kept no longer cancel part of the ones left out (two heavily damped
+/// computational terms can carry large residues of opposite sign).
+pub fn refit_residues(
+    inputs: &Record,
+    outputs: &Record,
+    opts: &Options,
+    modes: &[IdentifiedMode],
+) -> Result<Vec<DMatrix<f64>>> {
+    check_shape(inputs)?;
+    check_shape(outputs)?;
+    inputs.check_same_times(outputs)?;
+    let data = Data {
+        u: to_matrix(inputs),
+        y: to_matrix(outputs),
+        dt: inputs.dt,
+        hold: opts.hold,
+    };
+    let omega: Vec<f64> = modes.iter().map(|m| m.omega).collect();
+    let zeta: Vec<f64> = modes.iter().map(|m| m.zeta).collect();
+    Ok(modal::linear_fit(&data, &omega, &zeta)?.0.residues)
 }
 
 /// The record of the seed inputs ([`Options::seed_inputs`]), `None` when every input seeds.

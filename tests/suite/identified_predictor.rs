@@ -207,6 +207,82 @@ fn closed_loop_experiment_identifies_the_open_loop_modes() {
     }
 }
 
+/// The predictor's refit of the residues at given poles (`identify::refit_residues`, used
+/// when the predictor leaves identified modes out), against the model's own residues: on the
+/// noise-free closed-loop record of the small spacecraft, at the model's exact poles (the
+/// residues handed in are zeros: the refit does not read them), every flexible residue
+/// `phi_out phi_in^T` at the recorded rows and the rigid term's are recovered to 1e-5 of the
+/// largest (measured 9e-9 to 2.4e-7: the wheel columns are driven only by the ACS's
+/// reactions, which follow the outputs, so their least squares is ill-conditioned), the
+/// excitation column of each flexible residue to 1e-6 of itself; a computational term added
+/// beside them (1.5 Hz, damping 0.4, the kind the MODIS-T fits produce) takes a residue below
+/// 1e-5 of theirs (measured 1.4e-6) and leaves them within the same tolerance.
+#[test]
+fn refit_residues_at_the_true_poles_recover_the_model() {
+    use mmcsim::identify::{refit_residues, IdentifiedMode};
+    let model = small_spacecraft();
+    let (acs, _) = small_acs(&model);
+    let exp = closed_loop_experiment(&acs);
+    let record = exp.run(&model, &ReferenceBackend::new()).unwrap();
+    let mode = |omega: f64, zeta: f64| IdentifiedMode {
+        omega,
+        zeta,
+        omega_std: Some(0.0),
+        zeta_std: Some(0.0),
+        residue: nalgebra::DMatrix::zeros(record.output_rows.len(), record.input_rows.len()),
+        rank_one_share: 1.0,
+        significance: 1.0,
+        stabilisation: None,
+        bandwidth_resolved: true,
+    };
+    let truth_residue = |cols: &[usize]| {
+        nalgebra::DMatrix::from_fn(record.output_rows.len(), record.input_rows.len(), |o, i| {
+            cols.iter()
+                .map(|&c| {
+                    model.phi_out[(record.output_rows[o], c)]
+                        * model.phi_in[(record.input_rows[i], c)]
+                })
+                .sum::<f64>()
+        })
+    };
+    let want = [
+        truth_residue(&[3]),
+        truth_residue(&[4]),
+        truth_residue(&[0, 1, 2]),
+    ];
+    let scale = want.iter().map(|r| r.amax()).fold(0.0, f64::max);
+    let poles = vec![
+        mode(model.omega[3], model.zeta[3]),
+        mode(model.omega[4], model.zeta[4]),
+        mode(0.0, 0.0),
+    ];
+    let opts = Options::default();
+    let got = refit_residues(&record.inputs, &record.outputs, &opts, &poles).unwrap();
+    for (g, w) in got.iter().zip(&want) {
+        eprintln!(
+            "refit error {:.2e} of the largest residue",
+            (g - w).amax() / scale
+        );
+        assert!((g - w).amax() < 1e-5 * scale, "{g} vs {w}");
+    }
+    for (g, w) in got.iter().zip(&want).take(2) {
+        for o in 0..w.nrows() {
+            assert!((g[(o, 0)] / w[(o, 0)] - 1.0).abs() < 1e-6, "{g} vs {w}");
+        }
+    }
+    let mut with_extra = poles.clone();
+    with_extra.insert(2, mode(TAU * 1.5, 0.4));
+    let extra = refit_residues(&record.inputs, &record.outputs, &opts, &with_extra).unwrap();
+    eprintln!(
+        "computational term: {:.2e} of the largest residue",
+        extra[2].amax() / scale
+    );
+    assert!(extra[2].amax() < 1e-5 * scale, "{}", extra[2]);
+    for (g, w) in [&extra[0], &extra[1], &extra[3]].into_iter().zip(&want) {
+        assert!((g - w).amax() < 1e-5 * scale, "{g} vs {w}");
+    }
+}
+
 /// The MODIS-T scenario shortened to `duration` s (its model path made absolute).
 fn modis_t_text(duration: f64, extra_mmc: &str) -> String {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/eos-a1");

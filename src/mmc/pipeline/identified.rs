@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 use crate::identify::experiment::{
     chirp, identify_experiment, prbs, predictor_model, Experiment, ExperimentAcs, Sensor,
 };
-use crate::identify::{Identification, Options, DEFAULT_MAX_ORDER};
+use crate::identify::{Identification, IdentifiedMode, Options, DEFAULT_MAX_ORDER};
 use crate::model::ModalModel;
 use crate::scenario::{Excitation, IdentificationParams, Scenario, SignalKind};
 
@@ -257,6 +257,90 @@ pub fn is_unstable_predictor(e: &Error) -> bool {
     matches!(e, Error::Input { place, what } if place == "mmc.identification" && what.starts_with(UNSTABLE_PREDICTOR))
 }
 
+/// Largest damping ratio of an identified mode the predictor flies. Structural modes of a
+/// spacecraft are damped 0.1 % to a few percent; a refined "mode" beyond 10 % is a
+/// computational one (an overdamped pole pair standing in for a first-order lag, the
+/// quasi-static tail of the modes above the band, or two close modes merged into one wide
+/// peak: measured on the MODIS-T Monte Carlo, zeta 0.17 to 2900 at 0.23 to 4722 Hz).
+pub const PREDICTOR_MAX_ZETA: f64 = 0.1;
+
+/// Fewest standard deviations by which an identified mode's damping must clear zero for the
+/// predictor to fly it: a mode at the fit's bound `zeta = 0` (measured: 3e-14 with a standard
+/// deviation of 1.4e-4) rings undamped in the predictor, whose feed-forward then never decays.
+pub const PREDICTOR_MIN_ZETA_SIGMAS: f64 = 3.0;
+
+/// Why the predictor leaves the identified flexible mode `m` out (`None`: it flies it): out
+/// of the identification's band, damping beyond [`PREDICTOR_MAX_ZETA`] or not clear of zero
+/// by [`PREDICTOR_MIN_ZETA_SIGMAS`]. The rigid-body term (`omega = 0`) is never left out here.
+///
+/// Not a criterion: the stabilisation share. The ERA poles of a closed-loop record with
+/// coloured residual are biased, and the refinement moves a mode away from them: measured on
+/// the MODIS-T Monte Carlo, an array mode identified to 2e-5 Hz of the truth's (significance
+/// 5.7e8, damping within 1.2 %) had a share of 0.11, and leaving it out took the sample's 1 s
+/// jitter from perfect knowledge's 0.075 to 0.28 arcsec.
+pub fn predictor_rejection(m: &IdentifiedMode, band_hz: (f64, f64)) -> Option<String> {
+    if m.omega == 0.0 {
+        return None;
+    }
+    let f = m.omega / std::f64::consts::TAU;
+    if !(band_hz.0..=band_hz.1).contains(&f) {
+        return Some(format!(
+            "outside the band {} to {} Hz",
+            band_hz.0, band_hz.1
+        ));
+    }
+    // NaN damping is left out too.
+    if m.zeta.is_nan() || m.zeta > PREDICTOR_MAX_ZETA {
+        return Some(format!(
+            "damping {:.3e} above {PREDICTOR_MAX_ZETA} (a computational mode)",
+            m.zeta
+        ));
+    }
+    match m.zeta_std {
+        Some(s) if m.zeta > PREDICTOR_MIN_ZETA_SIGMAS * s => None,
+        Some(s) => Some(format!(
+            "damping {:.3e} not {PREDICTOR_MIN_ZETA_SIGMAS} standard deviations ({s:.2e}) clear of zero",
+            m.zeta
+        )),
+        None => Some("damping without a standard deviation".into()),
+    }
+}
+
+/// The identification the predictor is built from: `ident` less the flexible modes
+/// [`predictor_rejection`] leaves out, each of which gets a warning in `ident` (the
+/// identification itself, as reported, keeps every mode). When any is left out, the kept
+/// modes' residues are refitted to the experiment's record at their poles
+/// ([`crate::identify::refit_residues`]): the identified residues of the kept terms were fitted
+/// beside the ones left out and can cancel them (measured on the MODIS-T Monte Carlo: leaving
+/// out a 5 Hz term of residue norm 5.9 without the refit took a sample's 1 s jitter from
+/// perfect knowledge's 0.093 to 0.33 arcsec).
+fn predictor_identification(
+    ident: &mut Identification,
+    band_hz: (f64, f64),
+    record: &crate::identify::experiment::ExperimentRecord,
+    opts: &Options,
+) -> Result<Identification> {
+    let mut flown = ident.clone();
+    flown.modes.clear();
+    for m in &ident.modes {
+        match predictor_rejection(m, band_hz) {
+            None => flown.modes.push(m.clone()),
+            Some(why) => ident.warnings.push(format!(
+                "mode at {:.6} Hz left out of the predictor: {why}",
+                m.omega / std::f64::consts::TAU
+            )),
+        }
+    }
+    if flown.modes.len() < ident.modes.len() && !flown.modes.is_empty() {
+        let residues =
+            crate::identify::refit_residues(&record.inputs, &record.outputs, opts, &flown.modes)?;
+        for (m, r) in flown.modes.iter_mut().zip(residues) {
+            m.residue = r;
+        }
+    }
+    Ok(flown)
+}
+
 impl Study {
     /// Runs the identification experiment on `case`'s truth ([`Study::truth_model`]) with
     /// the ACS in the loop, on `backend`, and returns the predictor model on the truth's DOFs
@@ -303,9 +387,11 @@ impl Study {
             acs,
             seed: noise_seed,
         };
-        let (record, ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
-        let mut id = self.with_model_rigid_body(&predictor_model(&ident, &record, &truth));
-        if self.check_predictor_loop(&id, &ident).is_err() {
+        let (record, mut ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
+        let band = plan.options.band_hz.unwrap_or((0.0, f64::INFINITY));
+        let flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
+        let mut id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
+        if self.check_predictor_loop(&id, &flown).is_err() {
             // The identified gyro-wheel residues destabilise the predictor's own ACS loop:
             // the predictor then leaves out the ACS's reaction on the identified modes (their
             // wheel rows zero), so its loop is the stable rigid one, and is checked again.
@@ -316,7 +402,7 @@ impl Study {
                     }
                 }
             }
-            self.check_predictor_loop(&id, &ident)?;
+            self.check_predictor_loop(&id, &flown)?;
         }
         Ok((id, ident))
     }
@@ -436,6 +522,168 @@ mod tests {
             Error::Numerical(UNSTABLE_PREDICTOR.into()),
         ] {
             assert!(!is_unstable_predictor(&other), "{other}");
+        }
+    }
+
+    /// A well-determined mode as the MODIS-T experiment identifies the array mode (case 13
+    /// of the shipped study: 0.20192 Hz, zeta 0.001494 +- 1.5e-5, stabilisation 0.84).
+    fn array_mode() -> IdentifiedMode {
+        IdentifiedMode {
+            omega: std::f64::consts::TAU * 0.20192,
+            zeta: 0.001494,
+            omega_std: Some(std::f64::consts::TAU * 5.6e-6),
+            zeta_std: Some(1.476e-5),
+            residue: nalgebra::DMatrix::from_element(2, 2, 1e-5),
+            rank_one_share: 0.9855,
+            significance: 2.9e8,
+            stabilisation: Some(0.84),
+            bandwidth_resolved: true,
+        }
+    }
+
+    /// Each criterion leaves out exactly the modes it names, at its boundary, with the
+    /// reason; the measured computational modes of the MODIS-T study are left out and its
+    /// array mode flies, whatever its stabilisation share; the rigid term always flies.
+    #[test]
+    fn the_predictor_flies_only_modes_the_data_determine() {
+        let band = (0.0, 2.0);
+        let hz = std::f64::consts::TAU;
+        let with = |f: &dyn Fn(&mut IdentifiedMode)| {
+            let mut m = array_mode();
+            f(&mut m);
+            predictor_rejection(&m, band)
+        };
+        assert_eq!(with(&|_| {}), None);
+        // Band: its edges fly, beyond them not (case 5: 4722 Hz, zeta 2916).
+        assert_eq!(with(&|m| m.omega = 2.0 * hz), None);
+        let out = with(&|m| m.omega = 4722.3 * hz).unwrap();
+        assert!(out.contains("outside the band 0 to 2 Hz"), "{out}");
+        assert!(with(&|m| m.omega = 2.0001 * hz).is_some());
+        let lo = predictor_rejection(
+            &IdentifiedMode {
+                omega: 0.05 * hz,
+                ..array_mode()
+            },
+            (0.1, 2.0),
+        );
+        assert!(lo.unwrap().contains("outside the band"));
+        // Damping ceiling (case 5's array mode merged with mode 21: zeta 0.1745), and NaN.
+        assert_eq!(with(&|m| m.zeta = PREDICTOR_MAX_ZETA), None);
+        let wide = with(&|m| m.zeta = 0.1745).unwrap();
+        assert!(wide.contains("computational mode"), "{wide}");
+        assert!(with(&|m| m.zeta = f64::NAN).is_some());
+        // Damping at the fit's bound zeta = 0 (case 13: 3.07e-14 +- 1.37e-4) or within 3
+        // standard deviations of it, or without a standard deviation.
+        let bound = with(&|m| {
+            m.zeta = 3.07e-14;
+            m.zeta_std = Some(1.37e-4)
+        })
+        .unwrap();
+        assert!(bound.contains("clear of zero"), "{bound}");
+        assert!(with(&|m| m.zeta_std = Some(0.001494 / 2.99)).is_some());
+        assert_eq!(with(&|m| m.zeta_std = Some(0.001494 / 3.01)), None);
+        assert!(with(&|m| m.zeta_std = None)
+            .unwrap()
+            .contains("without a standard deviation"));
+        // The stabilisation share is no criterion (case 7's array mode: share 0.11).
+        assert_eq!(with(&|m| m.stabilisation = Some(0.0)), None);
+        // The rigid term flies whatever its indicators.
+        let rigid = IdentifiedMode {
+            omega: 0.0,
+            zeta: 0.0,
+            stabilisation: None,
+            ..array_mode()
+        };
+        assert_eq!(predictor_rejection(&rigid, (0.5, 2.0)), None);
+    }
+
+    /// The identification the predictor is built from keeps the flying modes in order and
+    /// warns once per mode left out, naming its frequency; the reported one keeps them all.
+    /// The kept modes' residues are refitted to the record when a mode is left out (here to
+    /// a record the mode does not fit, so they change), and left as they are, bit for bit,
+    /// when none is (the predictor of an identification with nothing to leave out is the
+    /// one flown before the check existed).
+    #[test]
+    fn left_out_modes_are_warned_and_the_kept_ones_refitted() {
+        let n = 400;
+        let column = |f: &dyn Fn(f64) -> f64| (0..n).map(|k| f(k as f64)).collect::<Vec<f64>>();
+        let record_of = |names: [&str; 2], cols: Vec<Vec<f64>>| crate::identify::records::Record {
+            place: "test".into(),
+            t: (0..n).map(|k| k as f64 * 0.1).collect(),
+            dt: 0.1,
+            names: names.iter().map(|s| s.to_string()).collect(),
+            columns: cols,
+            lines: Vec::new(),
+        };
+        let record = crate::identify::experiment::ExperimentRecord {
+            inputs: record_of(
+                ["u0", "u1"],
+                vec![column(&|k| (0.37 * k).sin()), column(&|k| (0.11 * k).cos())],
+            ),
+            outputs: record_of(
+                ["y0", "y1"],
+                vec![column(&|k| 1e-3 * (0.05 * k).sin()), column(&|k| 1e-4 * k)],
+            ),
+            input_rows: vec![0, 1],
+            output_rows: vec![0, 1],
+        };
+        let ident_of = |modes: Vec<IdentifiedMode>| Identification {
+            settings: crate::identify::Settings {
+                dt: 0.1,
+                samples: n,
+                duration_s: 39.9,
+                band_hz: (0.0, 2.0),
+                min_flexible_hz: 0.05,
+                observer_order: 4,
+                hankel_blocks: (8, 8),
+                max_order: 10,
+            },
+            modes,
+            diagram: Vec::new(),
+            fit_residual: vec![0.1, 0.1],
+            noise_sigma: vec![1e-7, 1e-7],
+            iterations: 5,
+            unconverged: None,
+            warnings: Vec::new(),
+        };
+        let rigid = IdentifiedMode {
+            omega: 0.0,
+            zeta: 0.0,
+            stabilisation: None,
+            ..array_mode()
+        };
+        let clamped = IdentifiedMode {
+            omega: std::f64::consts::TAU * 0.3392,
+            zeta: 3.07e-14,
+            zeta_std: Some(1.37e-4),
+            ..array_mode()
+        };
+        let opts = Options::default();
+        let mut ident = ident_of(vec![array_mode(), clamped, rigid.clone()]);
+        let flown = predictor_identification(&mut ident, (0.0, 2.0), &record, &opts).unwrap();
+        let f: Vec<f64> = flown.modes.iter().map(|m| m.omega).collect();
+        assert_eq!(f, vec![ident.modes[0].omega, 0.0]);
+        assert_eq!(ident.modes.len(), 3);
+        assert_eq!(ident.warnings.len(), 1, "{:?}", ident.warnings);
+        assert!(
+            ident.warnings[0].starts_with("mode at 0.339200 Hz left out of the predictor: damping")
+        );
+        let want = crate::identify::refit_residues(
+            &record.inputs,
+            &record.outputs,
+            &opts,
+            &[array_mode(), rigid.clone()],
+        )
+        .unwrap();
+        for (m, w) in flown.modes.iter().zip(&want) {
+            assert_eq!(&m.residue, w);
+            assert_ne!(m.residue, array_mode().residue);
+        }
+        let mut kept = ident_of(vec![array_mode(), rigid]);
+        let flown = predictor_identification(&mut kept, (0.0, 2.0), &record, &opts).unwrap();
+        assert!(kept.warnings.is_empty());
+        for (a, b) in flown.modes.iter().zip(&kept.modes) {
+            assert_eq!(a.residue, b.residue);
         }
     }
 }
