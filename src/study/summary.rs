@@ -426,42 +426,96 @@ fn stat_rows(spec: &SummarySpec, t: &Table) -> Vec<usize> {
     }
 }
 
+/// Stream offset of the paired bootstrap of the P90 ratios (the metric statistics use the
+/// column index as their stream: these stay clear of them).
+const RATIO_STREAM: u64 = 1 << 40;
+
 /// The P90 ratios of a predictor comparison: per compensated column, identified over
-/// perfect and model (nominal) over identified, where both predictors are in the study.
-fn p90_ratios(per: &[(String, serde_json::Value)]) -> Vec<serde_json::Value> {
-    let p90 = |pred: &str, metric: &str| -> Option<f64> {
-        let (_, s) = per.iter().find(|(p, _)| p == pred)?;
-        s["metrics"]
-            .as_array()?
-            .iter()
-            .find(|m| m["metric"] == metric)?["p90"]["value"]
-            .as_f64()
-    };
-    let Some((_, first)) = per.first() else {
+/// perfect and model (nominal) over identified, where both predictors are in the study,
+/// each with a **paired** percentile-bootstrap interval (`*_ci`): every resample draws
+/// cases, and the P90 of each predictor is taken over the same drawn cases, so the interval
+/// is that of the ratio on the same truths (the three predictors' jitters are strongly
+/// correlated across truths; separate resamples would widen it). Cases where a predictor's
+/// value is not finite are left out of that ratio's resamples.
+fn p90_ratios(spec: &SummarySpec, split: &PredictorTables) -> Vec<serde_json::Value> {
+    let Some((_, first_spec, first)) = split.parts.first() else {
         return Vec::new();
     };
-    let metrics: Vec<String> = first["metrics"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|m| m["metric"].as_str())
-        .filter(|m| m.contains("_compensated_"))
-        .map(String::from)
-        .collect();
-    let ratio = |a: Option<f64>, b: Option<f64>| match (a, b) {
-        (Some(a), Some(b)) => serde_json::json!(a / b),
-        _ => serde_json::Value::Null,
+    let column = |pred: &str, metric: &str| -> Option<Vec<f64>> {
+        let (_, _, tab) = split.parts.iter().find(|(p, _, _)| p == pred)?;
+        let c = tab.header.iter().position(|h| h == metric)?;
+        Some(
+            tab.rows
+                .iter()
+                .map(|r| r[c].parse::<f64>().unwrap_or(f64::NAN))
+                .collect(),
+        )
     };
-    metrics
-        .iter()
-        .map(|m| {
+    metric_columns(first_spec, first)
+        .into_iter()
+        .filter(|(_, m)| m.contains("_compensated_"))
+        .map(|(c, m)| {
+            let ratio = |num: &str, den: &str, stream: u64| match (column(num, &m), column(den, &m))
+            {
+                (Some(a), Some(b)) => paired_p90_ratio(&a, &b, spec, RATIO_STREAM + stream),
+                _ => (serde_json::Value::Null, serde_json::Value::Null),
+            };
+            let (ip, ip_ci) = ratio("identified", "perfect", 2 * c as u64);
+            let (mi, mi_ci) = ratio("model", "identified", 2 * c as u64 + 1);
             serde_json::json!({
                 "metric": m,
-                "identified_over_perfect": ratio(p90("identified", m), p90("perfect", m)),
-                "model_over_identified": ratio(p90("model", m), p90("identified", m)),
+                "identified_over_perfect": ip,
+                "identified_over_perfect_ci": ip_ci,
+                "model_over_identified": mi,
+                "model_over_identified_ci": mi_ci,
             })
         })
         .collect()
+}
+
+/// `P90(num) / P90(den)` over the cases where both are finite, and its paired
+/// percentile-bootstrap interval at `spec.confidence` (`spec.bootstrap` resamples of those
+/// cases from the stream `(spec.seed, bootstrap, stream)`); JSON null where no case has both.
+fn paired_p90_ratio(
+    num: &[f64],
+    den: &[f64],
+    spec: &SummarySpec,
+    stream: u64,
+) -> (serde_json::Value, serde_json::Value) {
+    let pairs: Vec<(f64, f64)> = num
+        .iter()
+        .zip(den)
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .map(|(&a, &b)| (a, b))
+        .collect();
+    let n = pairs.len();
+    if n == 0 {
+        return (serde_json::Value::Null, serde_json::Value::Null);
+    }
+    let p90_ratio = |idx: &mut dyn Iterator<Item = usize>| {
+        let (mut a, mut b): (Vec<f64>, Vec<f64>) = idx.map(|i| pairs[i]).unzip();
+        a.sort_by(f64::total_cmp);
+        b.sort_by(f64::total_cmp);
+        percentile_sorted(&a, 0.90) / percentile_sorted(&b, 0.90)
+    };
+    let point = p90_ratio(&mut (0..n));
+    let mut s = Stream::new(spec.seed, domain::BOOTSTRAP, stream);
+    let mut reps: Vec<f64> = (0..spec.bootstrap)
+        .map(|_| {
+            let draw: Vec<usize> = (0..n).map(|_| s.below(n as u64) as usize).collect();
+            p90_ratio(&mut draw.into_iter())
+        })
+        .collect();
+    reps.sort_by(f64::total_cmp);
+    let alpha = 0.5 * (1.0 - spec.confidence);
+    let ci = match reps.is_empty() {
+        true => serde_json::Value::Null,
+        false => serde_json::json!([
+            percentile_sorted(&reps, alpha),
+            percentile_sorted(&reps, 1.0 - alpha)
+        ]),
+    };
+    (serde_json::json!(point), ci)
 }
 
 /// Rows of `tab` that flew without MMC (every reduction exactly 1, compensated =
@@ -501,7 +555,7 @@ pub fn summarize(
         "unit": "arcsec (peak-to-peak jitter); reduction = uncompensated / compensated",
         "confidence": spec.confidence,
         "bootstrap_resamples": spec.bootstrap,
-        "p90_ratios": p90_ratios(&per),
+        "p90_ratios": p90_ratios(spec, &split),
         "predictors": per
             .iter()
             .zip(&without)
@@ -711,18 +765,32 @@ pub fn summary_text(spec: &SummarySpec, s: &serde_json::Value, t: &Table) -> Str
         out += &summary_text_one(sub, &ps["summary"], tab);
         out += "\n";
     }
-    out += "P90 RATIOS (compensated jitter)\n";
+    let conf = (spec.confidence * 100.0).round();
     out += &format!(
-        "  {:<40} {:>22} {:>22}\n",
+        "P90 RATIOS (compensated jitter; [{conf}% paired bootstrap interval: the same cases drawn for both])\n"
+    );
+    out += &format!(
+        "  {:<40} {:>26} {:>26}\n",
         "metric", "identified/perfect", "model/identified"
     );
-    let f = |v: &serde_json::Value| v.as_f64().map_or("-".into(), |x| format!("{x:.4}"));
+    let f = |v: &serde_json::Value, ci: &serde_json::Value| match (v.as_f64(), ci.as_array()) {
+        (Some(x), Some(c)) if c.len() == 2 => format!(
+            "{x:.4} [{:.4}, {:.4}]",
+            c[0].as_f64().unwrap_or(f64::NAN),
+            c[1].as_f64().unwrap_or(f64::NAN)
+        ),
+        (Some(x), _) => format!("{x:.4}"),
+        _ => "-".into(),
+    };
     for r in s["p90_ratios"].as_array().into_iter().flatten() {
         out += &format!(
-            "  {:<40} {:>22} {:>22}\n",
+            "  {:<40} {:>26} {:>26}\n",
             r["metric"].as_str().unwrap_or(""),
-            f(&r["identified_over_perfect"]),
-            f(&r["model_over_identified"])
+            f(
+                &r["identified_over_perfect"],
+                &r["identified_over_perfect_ci"]
+            ),
+            f(&r["model_over_identified"], &r["model_over_identified_ci"])
         );
     }
     out
@@ -952,5 +1020,87 @@ mod tests {
         // Deterministic: same seed, same intervals.
         let again = metric_stats("x", &x, 2000, 0.90, 7, 0);
         assert_eq!(st.p95.ci, again.p95.ci);
+    }
+
+    /// The paired bootstrap of the P90 ratios draws the same cases for both predictors:
+    /// where every case's identified jitter is exactly twice its perfect one, every resample's
+    /// ratio is 2 and the interval is [2, 2] (independent resamples of the two columns would
+    /// spread it over the whole spread of the truths, here 0.1 to 1.6); the point value is
+    /// the ratio of the two P90s; a non-finite value leaves its case out of that ratio only;
+    /// the same seed gives the same interval.
+    #[test]
+    fn p90_ratio_intervals_are_paired_over_the_same_cases() {
+        let perfect: Vec<f64> = (0..16).map(|i| 0.1 * (1.0 + i as f64 * 0.5)).collect();
+        let identified: Vec<f64> = perfect.iter().map(|v| 2.0 * v).collect();
+        let mut model: Vec<f64> = perfect.iter().map(|v| 3.0 * v + 0.05).collect();
+        model[3] = f64::NAN;
+        let spec = SummarySpec {
+            name: "t".into(),
+            kind: "monte_carlo".into(),
+            seed: 11,
+            bootstrap: 500,
+            confidence: 0.95,
+            header: vec![
+                "case".into(),
+                "predictor".into(),
+                "los_compensated_1s".into(),
+            ],
+            axes: vec!["los".into()],
+            windows: vec![1.0],
+            param_columns: Vec::new(),
+            param_groups: Vec::new(),
+            sweep_axes: Vec::new(),
+            sensitivity: SensitivityKind::None,
+            saltelli_k: None,
+            n_cases: 16,
+            predictors: vec!["model".into(), "identified".into(), "perfect".into()],
+        };
+        let mut rows = Vec::new();
+        for i in 0..16 {
+            for (p, v) in [
+                ("model", model[i]),
+                ("identified", identified[i]),
+                ("perfect", perfect[i]),
+            ] {
+                rows.push(vec![i.to_string(), p.to_string(), format!("{v}")]);
+            }
+        }
+        let t = Table {
+            header: spec.header.clone(),
+            rows,
+        };
+        let split = PredictorTables::split(&spec, &t);
+        let r = &p90_ratios(&spec, &split)[0];
+        assert_eq!(r["metric"], "los_compensated_1s");
+        let p90 = |v: &[f64]| {
+            let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            s.sort_by(f64::total_cmp);
+            percentile_sorted(&s, 0.9)
+        };
+        let ip = r["identified_over_perfect"].as_f64().unwrap();
+        assert!((ip - 2.0).abs() < 1e-15, "{ip}");
+        assert_eq!(r["identified_over_perfect_ci"], serde_json::json!([ip, ip]));
+        // Model over identified without case 3 (the model's NaN) on both sides.
+        let keep = |v: &[f64]| -> Vec<f64> {
+            v.iter()
+                .enumerate()
+                .filter(|(i, _)| *i != 3)
+                .map(|(_, x)| *x)
+                .collect()
+        };
+        let mi = r["model_over_identified"].as_f64().unwrap();
+        assert_eq!(mi, p90(&keep(&model)) / p90(&keep(&identified)));
+        let ci: Vec<f64> = r["model_over_identified_ci"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        // 3 v + 0.05 over 2 v lies in (1.5, 1.5 + 0.025 / 0.1]: paired, the interval does too.
+        assert!(
+            ci[0] <= mi && mi <= ci[1] && ci[0] > 1.5 && ci[1] <= 1.75,
+            "{ci:?} {mi}"
+        );
+        assert_eq!(p90_ratios(&spec, &split), vec![r.clone()]);
     }
 }
