@@ -357,6 +357,13 @@ impl Study {
     /// [`Study::identified_predictor`] with the sensor noise drawn from `noise_seed` instead
     /// of the plan's `seed` (the excitation stays the plan's): a Monte Carlo study gives each
     /// truth sample its own noise record (`study::definition::identification_noise_seed`).
+    ///
+    /// The predictor flies every identified mode while its own ACS loop is stable; when it
+    /// is not, first only the modes the data determine ([`predictor_rejection`], residues
+    /// refitted), then those without the ACS's reaction on them; still unstable, it is
+    /// refused ([`is_unstable_predictor`]). Why the modes are not always checked: on the
+    /// MODIS-T Monte Carlo the check on every predictor broke as many samples as it mended
+    /// (docs/identification.md, "What the predictor keeps").
     pub fn identified_predictor_seeded(
         &self,
         case: &CaseSpec,
@@ -389,12 +396,18 @@ impl Study {
         };
         let (record, mut ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
         let band = plan.options.band_hz.unwrap_or((0.0, f64::INFINITY));
-        let flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
+        let mut flown = ident.clone();
         let mut id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
         if self.check_predictor_loop(&id, &flown).is_err() {
-            // The identified gyro-wheel residues destabilise the predictor's own ACS loop:
-            // the predictor then leaves out the ACS's reaction on the identified modes (their
-            // wheel rows zero), so its loop is the stable rigid one, and is checked again.
+            // The identified modes destabilise the predictor's own ACS loop. First fallback:
+            // fly only the modes the data determine, their residues refitted.
+            flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
+            id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
+        }
+        if self.check_predictor_loop(&id, &flown).is_err() {
+            // Second fallback: the identified gyro-wheel residues still destabilise it: the
+            // predictor leaves out the ACS's reaction on the identified modes (their wheel
+            // rows zero), so its loop is the stable rigid one, and is checked again.
             if let Some(wheel) = self.rows.wheel {
                 for i in (0..id.n_modes()).filter(|&i| id.omega[i] > 0.0) {
                     for r in wheel {
