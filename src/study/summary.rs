@@ -1102,5 +1102,16 @@ mod tests {
             "{ci:?} {mi}"
         );
         assert_eq!(p90_ratios(&spec, &split), vec![r.clone()]);
+        // The model's NaN does not leave case 3 out of identified / perfect: with case 3 an
+        // outlier of the identified column (no longer proportional), that ratio is the P90s'
+        // over all 16 cases (over 15 it would differ).
+        let mut t2 = t.clone();
+        t2.rows[3 * 3 + 1][2] = "50".into();
+        let mut id2 = identified.clone();
+        id2[3] = 50.0;
+        let r2 = &p90_ratios(&spec, &PredictorTables::split(&spec, &t2))[0];
+        let all = p90(&id2) / p90(&perfect);
+        assert_eq!(r2["identified_over_perfect"].as_f64().unwrap(), all);
+        assert_ne!(all, p90(&keep(&id2)) / p90(&keep(&perfect)));
     }
 }

@@ -272,6 +272,8 @@ pub const PREDICTOR_MIN_ZETA_SIGMAS: f64 = 3.0;
 /// Why the predictor leaves the identified flexible mode `m` out (`None`: it flies it): out
 /// of the identification's band, damping beyond [`PREDICTOR_MAX_ZETA`] or not clear of zero
 /// by [`PREDICTOR_MIN_ZETA_SIGMAS`]. The rigid-body term (`omega = 0`) is never left out here.
+/// Applied only to a predictor whose own ACS loop is unstable with every identified mode
+/// (the first fallback of [`Study::identified_predictor_seeded`]).
 ///
 /// Not a criterion: the stabilisation share. The ERA poles of a closed-loop record with
 /// coloured residual are biased, and the refinement moves a mode away from them: measured on
@@ -359,7 +361,7 @@ impl Study {
     /// truth sample its own noise record (`study::definition::identification_noise_seed`).
     ///
     /// The predictor flies every identified mode while its own ACS loop is stable; when it
-    /// is not, first only the modes the data determine ([`predictor_rejection`], residues
+    /// is not, first only the modes the data determine (`predictor_rejection`, residues
     /// refitted), then those without the ACS's reaction on them; still unstable, it is
     /// refused ([`is_unstable_predictor`]). Why the modes are not always checked: on the
     /// MODIS-T Monte Carlo the check on every predictor broke as many samples as it mended
@@ -395,14 +397,17 @@ impl Study {
             seed: noise_seed,
         };
         let (record, mut ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
-        let band = plan.options.band_hz.unwrap_or((0.0, f64::INFINITY));
         let mut flown = ident.clone();
         let mut id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
         if self.check_predictor_loop(&id, &flown).is_err() {
             // The identified modes destabilise the predictor's own ACS loop. First fallback:
-            // fly only the modes the data determine, their residues refitted.
+            // fly only the modes the data determine, their residues refitted (the band the
+            // identification searched).
+            let band = ident.settings.band_hz;
             flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
-            id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
+            if flown.modes.len() < ident.modes.len() {
+                id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
+            }
         }
         if self.check_predictor_loop(&id, &flown).is_err() {
             // Second fallback: the identified gyro-wheel residues still destabilise it: the
@@ -614,8 +619,7 @@ mod tests {
     /// warns once per mode left out, naming its frequency; the reported one keeps them all.
     /// The kept modes' residues are refitted to the record when a mode is left out (here to
     /// a record the mode does not fit, so they change), and left as they are, bit for bit,
-    /// when none is (the predictor of an identification with nothing to leave out is the
-    /// one flown before the check existed).
+    /// when none is (then the first fallback flies the identified residues unchanged).
     #[test]
     fn left_out_modes_are_warned_and_the_kept_ones_refitted() {
         let n = 400;
@@ -695,6 +699,7 @@ mod tests {
         let mut kept = ident_of(vec![array_mode(), rigid]);
         let flown = predictor_identification(&mut kept, (0.0, 2.0), &record, &opts).unwrap();
         assert!(kept.warnings.is_empty());
+        assert_eq!(flown.modes.len(), kept.modes.len());
         for (a, b) in flown.modes.iter().zip(&kept.modes) {
             assert_eq!(a.residue, b.residue);
         }
