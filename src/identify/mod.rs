@@ -319,16 +319,8 @@ fn check_shape(r: &Record) -> Result<()> {
 /// Identifies a modal model from `inputs` (the known excitation) and `outputs` (the
 /// measured response) on the same time grid.
 pub fn identify(inputs: &Record, outputs: &Record, opts: &Options) -> Result<Identification> {
-    check_shape(inputs)?;
-    check_shape(outputs)?;
-    inputs.check_same_times(outputs)?;
+    let data = checked_data(inputs, outputs, opts)?;
     let settings = plan(inputs, outputs, opts)?;
-    let data = Data {
-        u: to_matrix(inputs),
-        y: to_matrix(outputs),
-        dt: settings.dt,
-        hold: opts.hold,
-    };
     let seeded = seed_record(inputs, opts)?;
     let seed = match &seeded {
         Some(rec) => Some((to_matrix(rec), plan(rec, outputs, opts)?)),
@@ -370,6 +362,20 @@ pub fn identify(inputs: &Record, outputs: &Record, opts: &Options) -> Result<Ide
     })
 }
 
+/// The fit's data from an input and an output record, after checking their shapes and that
+/// they share one time grid.
+fn checked_data(inputs: &Record, outputs: &Record, opts: &Options) -> Result<Data> {
+    check_shape(inputs)?;
+    check_shape(outputs)?;
+    inputs.check_same_times(outputs)?;
+    Ok(Data {
+        u: to_matrix(inputs),
+        y: to_matrix(outputs),
+        dt: inputs.dt,
+        hold: opts.hold,
+    })
+}
+
 /// A record's columns as a `[sample][column]` matrix.
 fn to_matrix(r: &Record) -> DMatrix<f64> {
     DMatrix::from_fn(r.len(), r.names.len(), |k, c| r.columns[c][k])
@@ -387,15 +393,7 @@ pub fn refit_residues(
     opts: &Options,
     modes: &[IdentifiedMode],
 ) -> Result<Vec<DMatrix<f64>>> {
-    check_shape(inputs)?;
-    check_shape(outputs)?;
-    inputs.check_same_times(outputs)?;
-    let data = Data {
-        u: to_matrix(inputs),
-        y: to_matrix(outputs),
-        dt: inputs.dt,
-        hold: opts.hold,
-    };
+    let data = checked_data(inputs, outputs, opts)?;
     let omega: Vec<f64> = modes.iter().map(|m| m.omega).collect();
     let zeta: Vec<f64> = modes.iter().map(|m| m.zeta).collect();
     Ok(modal::linear_fit(&data, &omega, &zeta)?.0.residues)

@@ -320,7 +320,6 @@ pub fn metric_stats(
             reps[k].push(v);
         }
     }
-    let alpha = 0.5 * (1.0 - confidence);
     let est: Vec<Estimate> = reps
         .iter_mut()
         .zip(point)
@@ -328,10 +327,7 @@ pub fn metric_stats(
             rv.sort_by(f64::total_cmp);
             Estimate {
                 value,
-                ci: [
-                    percentile_sorted(rv, alpha),
-                    percentile_sorted(rv, 1.0 - alpha),
-                ],
+                ci: percentile_interval(rv, confidence),
             }
         })
         .collect();
@@ -507,15 +503,20 @@ fn paired_p90_ratio(
         })
         .collect();
     reps.sort_by(f64::total_cmp);
-    let alpha = 0.5 * (1.0 - spec.confidence);
     let ci = match reps.is_empty() {
         true => serde_json::Value::Null,
-        false => serde_json::json!([
-            percentile_sorted(&reps, alpha),
-            percentile_sorted(&reps, 1.0 - alpha)
-        ]),
+        false => serde_json::json!(percentile_interval(&reps, spec.confidence)),
     };
     (serde_json::json!(point), ci)
+}
+
+/// The central percentile interval at `confidence` of sorted bootstrap replicates.
+fn percentile_interval(sorted: &[f64], confidence: f64) -> [f64; 2] {
+    let alpha = 0.5 * (1.0 - confidence);
+    [
+        percentile_sorted(sorted, alpha),
+        percentile_sorted(sorted, 1.0 - alpha),
+    ]
 }
 
 /// Rows of `tab` that flew without MMC (every reduction exactly 1, compensated =

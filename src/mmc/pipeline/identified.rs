@@ -399,17 +399,19 @@ impl Study {
         let (record, mut ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
         let mut flown = ident.clone();
         let mut id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
-        if self.check_predictor_loop(&id, &flown).is_err() {
+        let mut stable = self.check_predictor_loop(&id, &flown).is_ok();
+        if !stable {
             // The identified modes destabilise the predictor's own ACS loop. First fallback:
             // fly only the modes the data determine, their residues refitted (the band the
-            // identification searched).
+            // identification searched); with none left out the predictor is the same one.
             let band = ident.settings.band_hz;
             flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
             if flown.modes.len() < ident.modes.len() {
                 id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
+                stable = self.check_predictor_loop(&id, &flown).is_ok();
             }
         }
-        if self.check_predictor_loop(&id, &flown).is_err() {
+        if !stable {
             // Second fallback: the identified gyro-wheel residues still destabilise it: the
             // predictor leaves out the ACS's reaction on the identified modes (their wheel
             // rows zero), so its loop is the stable rigid one, and is checked again.
