@@ -126,6 +126,17 @@ pub struct ClosedLoop {
     pub margins: [LoopReport; 3],
 }
 
+/// The eigenvalues of a sampled closed loop ([`AcsDesign::closed_loop_poles`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoopPoles {
+    /// Every eigenvalue of the closed loop (plant and controller states), sorted by frequency.
+    pub poles: Vec<Pole>,
+    /// Whether every eigenvalue is strictly inside the unit circle.
+    pub stable: bool,
+    /// Largest `|z|`.
+    pub max_abs_z: f64,
+}
+
 /// Eigenvalues of a real square matrix, after diagonal balancing (the closed loop mixes `1/I`
 /// with gains of order `I`, which unbalanced QR handles poorly).
 pub(crate) fn eigenvalues(mut m: DMatrix<f64>) -> Result<Vec<Complex<f64>>> {
@@ -187,8 +198,47 @@ impl AcsDesign {
     /// exactly with ZOH over the control period ([`discretize`]), the wheel torque is held
     /// between samples, and `u = -C(z) theta` closes the loop on all three axes at once.
     pub fn analyse(&self, flex: &[FlexMode]) -> Result<ClosedLoop> {
+        let ClosedLoopPoles {
+            poles,
+            stable,
+            max_abs_z,
+        } = self.closed_loop_poles(flex)?;
+        let (ts, inertia) = (self.discrete.ts, self.inertia());
+        let steps: Vec<_> = flex
+            .iter()
+            .map(|m| discretize(m.omega, m.zeta, ts, Hold::Zero))
+            .collect();
+        let rigid = discretize(0.0, 0.0, ts, Hold::Zero);
+        let dense: Vec<(f64, f64)> = flex.iter().map(|m| (m.omega, m.zeta)).collect();
+        let grid = sampled_grid(&self.params, &dense);
+        let array_w = TWO_PI * self.params.array_mode_hz;
+        let margins = std::array::from_fn(|a| {
+            let ax = &self.axes[a];
+            let plant = |w: f64| {
+                let zm1 = z_minus_one(w, ts);
+                let mut p = mode_response(&rigid, zm1) / inertia[a];
+                for (m, sc) in flex.iter().zip(&steps) {
+                    p += mode_response(sc, zm1) * (m.gyro[a] * m.wheel[a]);
+                }
+                p
+            };
+            freq::analyse(&|w| ax.controller_z(w, ts) * plant(w), &grid, array_w)
+        });
+        Ok(ClosedLoop {
+            poles,
+            stable,
+            max_abs_z,
+            margins,
+        })
+    }
+
+    /// The eigenvalues of the sampled closed loop of [`analyse`](Self::analyse), without its
+    /// margins: what a stability check needs. (The margins sum every flexible mode at each
+    /// point of a frequency grid dense around each mode: with a truth model's hundreds of
+    /// modes they cost several times the eigenvalues, about 15 % of a 10 s study's CPU time.)
+    pub fn closed_loop_poles(&self, flex: &[FlexMode]) -> Result<ClosedLoopPoles> {
         let ts = self.discrete.ts;
-        let inertia: [f64; 3] = std::array::from_fn(|a| self.axes[a].inertia);
+        let inertia = self.inertia();
         let np = 6 + 2 * flex.len();
         let mut fp = DMatrix::zeros(np, np);
         let mut gp = DMatrix::zeros(np, 3);
@@ -246,39 +296,21 @@ impl AcsDesign {
         });
         let max_abs_z = poles.iter().map(|p| p.z.norm()).fold(0.0, f64::max);
         let stable = poles.iter().all(|p| p.z.norm() < 1.0);
-
-        let steps: Vec<_> = flex
-            .iter()
-            .map(|m| discretize(m.omega, m.zeta, ts, Hold::Zero))
-            .collect();
-        let rigid = discretize(0.0, 0.0, ts, Hold::Zero);
-        let dense: Vec<(f64, f64)> = flex.iter().map(|m| (m.omega, m.zeta)).collect();
-        let grid = sampled_grid(&self.params, &dense);
-        let array_w = TWO_PI * self.params.array_mode_hz;
-        let margins = std::array::from_fn(|a| {
-            let ax = &self.axes[a];
-            let plant = |w: f64| {
-                let zm1 = z_minus_one(w, ts);
-                let mut p = mode_response(&rigid, zm1) / inertia[a];
-                for (m, sc) in flex.iter().zip(&steps) {
-                    p += mode_response(sc, zm1) * (m.gyro[a] * m.wheel[a]);
-                }
-                p
-            };
-            freq::analyse(&|w| ax.controller_z(w, ts) * plant(w), &grid, array_w)
-        });
-        Ok(ClosedLoop {
+        Ok(ClosedLoopPoles {
             poles,
             stable,
             max_abs_z,
-            margins,
         })
     }
 
-    /// [`AcsDesign::analyse`], refusing (an error naming `place: acs.filter`) a closed loop that
+    fn inertia(&self) -> [f64; 3] {
+        std::array::from_fn(|a| self.axes[a].inertia)
+    }
+
+    /// [`AcsDesign::closed_loop_poles`], refusing (an error naming `place: acs.filter`) a closed loop that
     /// is not stable with these flexible modes: a scenario must not run an unstable ACS.
-    pub fn require_stable(&self, flex: &[FlexMode], place: &str) -> Result<ClosedLoop> {
-        let cl = self.analyse(flex)?;
+    pub fn require_stable(&self, flex: &[FlexMode], place: &str) -> Result<ClosedLoopPoles> {
+        let cl = self.closed_loop_poles(flex)?;
         if !cl.stable {
             let worst = cl
                 .poles

@@ -7,7 +7,8 @@
 //! * [`AcsDesign::new`]: gains by bisection on the loop crossover so that the closed-loop `-3 dB`
 //!   bandwidth is met; continuous and sampled margins; refusal of a design that cannot be met.
 //! * [`AcsDesign::analyse`]: the sampled 3-axis closed loop with flexible modes, its eigenvalues
-//!   and margins; [`AcsDesign::require_stable`] refuses an unstable one.
+//!   and margins; [`AcsDesign::closed_loop_poles`], the eigenvalues alone;
+//!   [`AcsDesign::require_stable`] refuses an unstable one (from the eigenvalues).
 //! * [`DiscreteAcs`], [`AcsBank`]: the controller that runs between integrator chunks, one state
 //!   per case. Sign: the torque on the spacecraft is `u = -C(z) theta`.
 //! * [`info_text`]: the `mmcsim acs info` report.
@@ -22,7 +23,7 @@ mod params;
 mod report;
 
 pub use bank::{AcsBank, DiscreteAcs};
-pub use closed_loop::{AcsPlant, ClosedLoop, FlexMode, Pole};
+pub use closed_loop::{AcsPlant, ClosedLoop, ClosedLoopPoles, FlexMode, Pole};
 pub use design::{
     c2d_zoh, controller_state_space, filter_response, gains_for_crossover, AcsDesign, AxisDesign,
     PiidGains,

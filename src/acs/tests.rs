@@ -207,7 +207,14 @@ fn sampled_closed_loop_is_stable_with_the_array_mode() {
     assert_eq!(rigid.poles.len(), 6 + 18);
     for sign in [1.0, -1.0] {
         let mode = array_mode(sign, [0.3, 0.1, 0.3]);
-        let cl = d.require_stable(&[mode], "test").unwrap();
+        let cl = d.analyse(&[mode]).unwrap();
+        // The stability check computes the same eigenvalues without the margins.
+        let checked = d.require_stable(&[mode], "test").unwrap();
+        assert_eq!(
+            checked.poles.iter().map(|p| p.z).collect::<Vec<_>>(),
+            cl.poles.iter().map(|p| p.z).collect::<Vec<_>>()
+        );
+        assert_eq!(checked.max_abs_z, cl.max_abs_z);
         assert!(cl.stable && cl.max_abs_z < 1.0);
         assert_eq!(cl.poles.len(), 6 + 2 + 18);
         // The array pole stays near 0.208 Hz with positive damping (gain stabilised).
