@@ -2,7 +2,7 @@
 # The study path's integration rate against `mmcsim bench` at the same batch size
 # (docs/benchmarks.md, "The study path against the bench"; issue 12).
 #
-#   scripts/study-path-ratio.sh [MMCSIM_BINARY] [OUT_DIR] [THREADS] [DURATION_S]
+#   scripts/study-path-ratio.sh [MMCSIM_BINARY] [OUT_DIR] [THREADS] [DURATION_S] [REPS]
 #
 # Runs, on the CPU backend with THREADS workers (default 2), a MODIS-T truth Monte Carlo
 # (64 cases, every flexible mode's frequency sigma 5 %: each case has its own uncompensated
@@ -12,12 +12,15 @@
 # the same step count. The study's rate is truth runs x 655 modes x steps over the
 # seconds the study reports for its cases (everything of the batch: setup, predictors,
 # feed-forward, truth, jitter); the predictor's few modes are not counted as work.
-# Prints one line per study with the ratio, and the CPU.
+# The study and the bench run in turn REPS times (default 5) and each figure is the median
+# of its REPS (a shared machine's speed drifts by tens of percent between runs; running the
+# two in turn keeps the ratio fair). Prints one line per study with the ratio, and the CPU.
 set -euo pipefail
 BIN=${1:-target/release/mmcsim}
 OUT=${2:-study-path-out}
 THREADS=${3:-2}
 DUR=${4:-10}
+REPS=${5:-5}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=lib/studies.sh
 . "$ROOT/scripts/lib/studies.sh"
@@ -29,18 +32,26 @@ mc_study "$OUT/mc.toml" "study path: MODIS-T truth Monte Carlo, 64 cases, $DUR s
 sweep_study "$OUT/sweep.toml" "study path: MODIS-T predictor frequency of mode 22, 64 points, $DUR s" \
   "$DUR" "[1.0, 9.0]"
 
+# median of the numbers on stdin
+median() {
+  sort -g | awk '{v[NR] = $1} END {print (NR % 2) ? v[(NR + 1) / 2] : (v[NR / 2] + v[NR / 2 + 1]) / 2}'
+}
+
 # study NAME TRUTH_RUNS
 study() {
-  rm -rf "$OUT/$1.out"
-  "$BIN" study "$OUT/$1.toml" --out "$OUT/$1.out" --backend cpu --threads "$THREADS" --batch 64 \
-    > "$OUT/$1.log" 2> "$OUT/$1.err"
-  local secs
-  secs=$(sed -n 's/.* cases computed in \([0-9.]*\) s.*/\1/p' "$OUT/$1.err")
+  local secs="" bench="" r
+  for ((r = 0; r < REPS; r++)); do
+    rm -rf "$OUT/$1.out"
+    "$BIN" study "$OUT/$1.toml" --out "$OUT/$1.out" --backend cpu --threads "$THREADS" --batch 64 \
+      > "$OUT/$1.log" 2> "$OUT/$1.err"
+    secs+="$(sed -n 's/.* cases computed in \([0-9.]*\) s.*/\1/p' "$OUT/$1.err")"$'\n'
+    bench+="$("$BIN" bench --json --threads "$THREADS" --cases "$2" --steps "$steps" |
+      sed -n 's/.*"case_mode_steps_per_s":\([0-9.e+-]*\).*/\1/p')"$'\n'
+  done
+  secs=$(printf '%s' "$secs" | median)
+  bench=$(printf '%s' "$bench" | median)
   local rate
   rate=$(awk "BEGIN{printf \"%.3e\", $2 * 655 * $steps / $secs}")
-  local bench
-  bench=$("$BIN" bench --json --threads "$THREADS" --cases "$2" --steps "$steps" |
-    sed -n 's/.*"case_mode_steps_per_s":\([0-9.e+-]*\).*/\1/p')
   printf '| %s | %s truth runs x 655 x %s | %s s | %s | %.3e | %.0f %% |\n' \
     "$1" "$2" "$steps" "$secs" "$rate" "$bench" "$(awk "BEGIN{print 100 * $rate / $bench}")"
 }
@@ -48,4 +59,4 @@ echo "| study | truth work | study seconds | study case-mode-steps/s | bench at 
 echo "|---|---|---|---|---|---|"
 study mc 128
 study sweep 65
-echo "CPU: $cpu, $THREADS threads"
+echo "CPU: $cpu, $THREADS threads, medians of $REPS runs"

@@ -87,7 +87,7 @@ pub fn study(a: &StudyArgs) -> Result<()> {
         .map_err(|e| Error::io(&a.out.join("summary.txt"), e))?;
     print!("{summary}");
     eprintln!(
-        "{} of {} cases computed in {:.1} s ({:.3} cases/s, batches of {}); wrote {}",
+        "{} of {} cases computed in {:.3} s ({:.3} cases/s, batches of {}); wrote {}",
         r.computed,
         r.cases.end - r.cases.start,
         r.seconds,

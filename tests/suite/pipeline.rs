@@ -292,3 +292,72 @@ fn pipeline_jitter_is_the_same_for_any_thread_count() {
     assert_ne!(bits(&one[..1]), bits(&one[1..2]), "the cases must differ");
     assert_eq!(bits(&one), bits(&three));
 }
+
+/// The truth batch reads only the rows a run uses (the base and gimbal angle for histories,
+/// the feedback sensor for a NAVBASE feedback case), and each row is its own sum over the
+/// modes, so the rows present change no other row's bits. MODIS-T on the EOS model, 20 s:
+/// an MMC case alone (LOS and gyro rows: the bench's kernel shape), the same with histories
+/// (9 rows), and beside a NAVBASE feedback case (sensor rows too) give the MMC case the same
+/// jitter bit for bit; the histories hold the base and gimbal angles they need.
+#[test]
+fn the_rows_a_run_reads_do_not_change_its_jitter() {
+    let path = eos_dir().join("modis_t.toml");
+    let mut sc = Scenario::read(&path).unwrap();
+    sc.duration = 20.0;
+    sc.windows = vec![1.0, 9.0];
+    let (study, case) = from_scenario(&sc, &path).unwrap();
+    let mut feedback = case.clone();
+    feedback.compensation = mmcsim::scenario::Compensation::NavbaseFeedback;
+    let backend = mmcsim::backend::CpuBackend::new(mmcsim::backend::Precision::F64, Some(2));
+    let bits = |o: &mmcsim::mmc::pipeline::CaseOutcome| -> Vec<u64> {
+        o.jitter
+            .iter()
+            .flatten()
+            .flat_map(|w| [w.peak_to_peak.to_bits(), w.rms.to_bits()])
+            .collect()
+    };
+    let alone = study
+        .run(&backend, std::slice::from_ref(&case), None)
+        .unwrap();
+    let with_histories = study
+        .run(&backend, std::slice::from_ref(&case), Some(50))
+        .unwrap();
+    let beside_feedback = study.run(&backend, &[case, feedback], None).unwrap();
+    assert!(alone[0].jitter[0][0].peak_to_peak > 0.0);
+    assert_eq!(bits(&alone[0]), bits(&with_histories[0]));
+    assert_eq!(bits(&alone[0]), bits(&beside_feedback[0]));
+    // The feedback case flies its own loop: different jitter, so its rows were there.
+    assert_ne!(bits(&alone[0]), bits(&beside_feedback[1]));
+    // LOS = base + gimbal angle (the mirror turns on its base): the three history groups
+    // must be the truth's own rows, each in its place (rounding leaves ~1e-15 of the range;
+    // a misplaced group is off by its whole size).
+    let h = with_histories[0]
+        .history
+        .as_ref()
+        .expect("histories asked for");
+    let column = |name: &str| -> &Vec<f64> {
+        &h.channels
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .unwrap_or_else(|| panic!("no channel `{name}`"))
+            .2
+    };
+    for axis in ["roll", "yaw"] {
+        let (los, base, gimbal) = (
+            column(&format!("los_{axis}")),
+            column(&format!("base_{axis}")),
+            column(&format!("gimbal_{axis}")),
+        );
+        let scale = los.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!(scale > 0.0 && gimbal.iter().any(|x| *x != 0.0), "{axis}");
+        for k in 0..los.len() {
+            assert!(
+                (los[k] - base[k] - gimbal[k]).abs() <= 1e-9 * scale,
+                "{axis} row {k}: los {} base {} gimbal {}",
+                los[k],
+                base[k],
+                gimbal[k]
+            );
+        }
+    }
+}

@@ -161,14 +161,15 @@ pub const BENCH: Shape = Shape {
     nv: 0,
     na: 0,
 };
-/// The MMC pipeline's truth batch on the EOS A-1 scenarios (`mmc::pipeline::truth`): 8
-/// inputs; LOS, gyro, base and gimbal-angle displacement rows (9) and 2 acceleration rows
-/// (the feedback sensor).
+/// The MMC pipeline's truth batch on the EOS A-1 scenarios (`mmc::pipeline::truth`) when it
+/// records histories (`mmcsim run`): 8 inputs; LOS, gyro, base and gimbal-angle displacement
+/// rows (9). (Without histories, in studies and `reproduce`, the truth reads only the LOS and
+/// gyro rows: the [`BENCH`] shape.)
 pub const TRUTH: Shape = Shape {
     m: 8,
     nd: 9,
     nv: 0,
-    na: 2,
+    na: 0,
 };
 /// The MMC pipeline's predictor batch on the EOS A-1 scenarios (`mmc::pipeline::predictor`):
 /// 8 inputs; base acceleration (2 rows), gyro displacement (3), base velocity (2).

@@ -584,7 +584,7 @@ impl Study {
         }
         let mut predictors = self.predictor_stages(backends.predictor, cases)?;
         let mut ff = self.feedforward_stages(cases, &mut predictors)?;
-        let mut truth = TruthStage::new(self, backends.truth, cases)?;
+        let mut truth = TruthStage::new(self, backends.truth, cases, history.is_some())?;
         let mut meters = self.meters(cases.len())?;
         if let Some((every, sink)) = history.as_mut() {
             if *every == 0 {

@@ -59,9 +59,15 @@ struct Feedback {
 }
 
 impl TruthStage {
-    /// Sets up the truth batch of `cases`.
-    pub fn new(study: &Study, backend: &dyn Backend, cases: &[CaseSpec]) -> Result<Self> {
-        let map = Self::output_map(study);
+    /// Sets up the truth batch of `cases`; `histories`: the run records time histories
+    /// (which read the base and gimbal-angle rows).
+    pub fn new(
+        study: &Study,
+        backend: &dyn Backend,
+        cases: &[CaseSpec],
+        histories: bool,
+    ) -> Result<Self> {
+        let map = Self::output_map(study, cases, histories);
         let spec = Self::batch_spec(study, cases, &map);
         let (chunk, fb_steps) = Self::chunking(study, cases)?;
         let batch = backend.create_batch(&spec)?;
@@ -89,16 +95,32 @@ impl TruthStage {
         })
     }
 
-    fn output_map(study: &Study) -> OutputMap<Out> {
+    /// The rows the run reads, and only those: each row costs one FMA a mode-step, and the
+    /// rows are independent sums, so leaving one out changes no other row's bits. The LOS
+    /// (the jitter) always; the gyros with an ACS; the feedback sensor only when a case flies
+    /// NAVBASE feedback; the base and gimbal angle only for histories. (A study of MMC cases
+    /// then has the bench's shape, 8 inputs and 5 rows, against 8 and 11 with every row:
+    /// 21 FMA a mode-step instead of 29.)
+    fn output_map(study: &Study, cases: &[CaseSpec], histories: bool) -> OutputMap<Out> {
         let r = &study.rows;
         let mut map = OutputMap::new();
         map.push(Out::Los, &r.los, Quantity::Displacement);
         if let Some(g) = r.gyro {
             map.push(Out::Gyro, &g, Quantity::Displacement);
         }
-        map.push(Out::Sensor, &r.sensor, Quantity::Acceleration)
-            .push(Out::Base, &r.base, Quantity::Displacement)
-            .push(Out::Gimbal, &r.gimbal_angle, Quantity::Displacement);
+        if cases
+            .iter()
+            .any(|c| c.compensation == Compensation::NavbaseFeedback)
+        {
+            map.push(Out::Sensor, &r.sensor, Quantity::Acceleration);
+        }
+        if histories {
+            map.push(Out::Base, &r.base, Quantity::Displacement).push(
+                Out::Gimbal,
+                &r.gimbal_angle,
+                Quantity::Displacement,
+            );
+        }
         map
     }
 
