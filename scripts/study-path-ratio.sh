@@ -21,6 +21,10 @@ OUT=${2:-study-path-out}
 THREADS=${3:-2}
 DUR=${4:-10}
 REPS=${5:-5}
+if ! [[ $REPS =~ ^[1-9][0-9]*$ ]]; then
+  echo "study-path-ratio.sh: REPS must be a positive whole number, got '$REPS'" >&2
+  exit 2
+fi
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 # shellcheck source=lib/studies.sh
 . "$ROOT/scripts/lib/studies.sh"
@@ -44,7 +48,13 @@ study() {
     rm -rf "$OUT/$1.out"
     "$BIN" study "$OUT/$1.toml" --out "$OUT/$1.out" --backend cpu --threads "$THREADS" --batch 64 \
       > "$OUT/$1.log" 2> "$OUT/$1.err"
-    secs+="$(sed -n 's/.* cases computed in \([0-9.]*\) s.*/\1/p' "$OUT/$1.err")"$'\n'
+    local t
+    t=$(sed -n 's/.* cases computed in \([0-9.]*\) s.*/\1/p' "$OUT/$1.err")
+    if [[ -z $t ]]; then
+      echo "study-path-ratio.sh: no 'cases computed in' line in $OUT/$1.err" >&2
+      exit 1
+    fi
+    secs+="$t"$'\n'
     bench+="$("$BIN" bench --json --threads "$THREADS" --cases "$2" --steps "$steps" |
       sed -n 's/.*"case_mode_steps_per_s":\([0-9.e+-]*\).*/\1/p')"$'\n'
   done

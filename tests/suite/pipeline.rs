@@ -298,7 +298,8 @@ fn pipeline_jitter_is_the_same_for_any_thread_count() {
 /// modes, so the rows present change no other row's bits. MODIS-T on the EOS model, 20 s:
 /// an MMC case alone (LOS and gyro rows: the bench's kernel shape), the same with histories
 /// (9 rows), and beside a NAVBASE feedback case (sensor rows too) give the MMC case the same
-/// jitter bit for bit; the histories hold the base and gimbal angles they need.
+/// jitter bit for bit; the feedback case's loop acts; the histories hold the base and gimbal
+/// angles they need.
 #[test]
 fn the_rows_a_run_reads_do_not_change_its_jitter() {
     let path = eos_dir().join("modis_t.toml");
@@ -322,12 +323,15 @@ fn the_rows_a_run_reads_do_not_change_its_jitter() {
     let with_histories = study
         .run(&backend, std::slice::from_ref(&case), Some(50))
         .unwrap();
-    let beside_feedback = study.run(&backend, &[case, feedback], None).unwrap();
+    let beside_feedback = study
+        .run(&backend, &[case, feedback, CaseSpec::uncompensated()], None)
+        .unwrap();
     assert!(alone[0].jitter[0][0].peak_to_peak > 0.0);
     assert_eq!(bits(&alone[0]), bits(&with_histories[0]));
     assert_eq!(bits(&alone[0]), bits(&beside_feedback[0]));
-    // The feedback case flies its own loop: different jitter, so its rows were there.
-    assert_ne!(bits(&alone[0]), bits(&beside_feedback[1]));
+    // The feedback loop acts (without its sensor rows it would read zeros and fly as the
+    // uncompensated case does).
+    assert_ne!(bits(&beside_feedback[1]), bits(&beside_feedback[2]));
     // LOS = base + gimbal angle (the mirror turns on its base): the three history groups
     // must be the truth's own rows, each in its place (rounding leaves ~1e-15 of the range;
     // a misplaced group is off by its whole size).

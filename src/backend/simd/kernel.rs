@@ -161,15 +161,16 @@ pub const BENCH: Shape = Shape {
     nv: 0,
     na: 0,
 };
-/// The MMC pipeline's truth batch on the EOS A-1 scenarios (`mmc::pipeline::truth`) when it
-/// records histories (`mmcsim run`): 8 inputs; LOS, gyro, base and gimbal-angle displacement
-/// rows (9). (Without histories, in studies and `reproduce`, the truth reads only the LOS and
-/// gyro rows: the [`BENCH`] shape.)
+/// The MMC pipeline's truth batch on the EOS A-1 scenarios (`mmc::pipeline::truth`) beside
+/// a NAVBASE feedback case, without histories (`reproduce`'s MODIS-T batch): 8 inputs; LOS
+/// and gyro displacement rows (5) and the feedback sensor's 2 acceleration rows. (Without a
+/// feedback case the truth of a study has the [`BENCH`] shape; with histories, `mmcsim run`,
+/// it adds the base and gimbal-angle rows and takes the generic kernel.)
 pub const TRUTH: Shape = Shape {
     m: 8,
-    nd: 9,
+    nd: 5,
     nv: 0,
-    na: 0,
+    na: 2,
 };
 /// The MMC pipeline's predictor batch on the EOS A-1 scenarios (`mmc::pipeline::predictor`):
 /// 8 inputs; base acceleration (2 rows), gyro displacement (3), base velocity (2).

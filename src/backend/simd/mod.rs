@@ -548,6 +548,10 @@ mod tests {
             assert!(k.specialised(false).specialised_for(shape).is_none());
         }
         assert!(k.specialised_for(Shape { nd: 4, ..BENCH }).is_none());
-        assert!(k.specialised_for(Shape { na: 2, ..TRUTH }).is_none());
+        assert!(
+            k.specialised_for(Shape { na: 0, ..TRUTH }).is_some(),
+            "the bench's shape"
+        );
+        assert!(k.specialised_for(Shape { nd: 9, ..TRUTH }).is_none());
     }
 }
