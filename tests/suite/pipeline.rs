@@ -254,6 +254,15 @@ fn scenario_export_refuses_a_scenario_without_acs() {
     assert!(!out.exists());
 }
 
+/// The shipped MODIS-T scenario on the EOS model, `duration_s` long, windows 1 and 9 s.
+fn modis_t_study(duration_s: f64) -> (mmcsim::mmc::pipeline::Study, CaseSpec) {
+    let path = eos_dir().join("modis_t.toml");
+    let mut sc = Scenario::read(&path).unwrap();
+    sc.duration = duration_s;
+    sc.windows = vec![1.0, 9.0];
+    from_scenario(&sc, &path).unwrap()
+}
+
 /// The pipeline's results do not depend on the threads around it: the jitter meters of a
 /// truth chunk are fed in parallel over cases (each meter its own samples, in order), and
 /// the cpu-simd backend's sums are fixed by its layout. MODIS-T on the EOS model, 60 s, an
@@ -261,11 +270,7 @@ fn scenario_export_refuses_a_scenario_without_acs() {
 /// of 1 and 3 threads: every jitter figure equal, bit for bit.
 #[test]
 fn pipeline_jitter_is_the_same_for_any_thread_count() {
-    let path = eos_dir().join("modis_t.toml");
-    let mut sc = Scenario::read(&path).unwrap();
-    sc.duration = 60.0;
-    sc.windows = vec![1.0, 9.0];
-    let (study, case) = from_scenario(&sc, &path).unwrap();
+    let (study, case) = modis_t_study(60.0);
     let mut off = case.clone();
     off.predictor_frequency_factor = off
         .predictor_modes
@@ -302,11 +307,7 @@ fn pipeline_jitter_is_the_same_for_any_thread_count() {
 /// angles they need.
 #[test]
 fn the_rows_a_run_reads_do_not_change_its_jitter() {
-    let path = eos_dir().join("modis_t.toml");
-    let mut sc = Scenario::read(&path).unwrap();
-    sc.duration = 20.0;
-    sc.windows = vec![1.0, 9.0];
-    let (study, case) = from_scenario(&sc, &path).unwrap();
+    let (study, case) = modis_t_study(20.0);
     let mut feedback = case.clone();
     feedback.compensation = mmcsim::scenario::Compensation::NavbaseFeedback;
     let backend = mmcsim::backend::CpuBackend::new(mmcsim::backend::Precision::F64, Some(2));

@@ -397,18 +397,20 @@ impl Study {
             seed: noise_seed,
         };
         let (record, mut ident) = identify_experiment(&exp, &truth, backend, &plan.options)?;
-        let mut flown = ident.clone();
-        let mut id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
-        let mut stable = self.check_predictor_loop(&id, &flown).is_ok();
+        let mut id = self.with_model_rigid_body(&predictor_model(&ident, &record, &truth));
+        let mut stable = self.check_predictor_loop(&id, &ident).is_ok();
+        // The identification the predictor flies when the first fallback leaves modes out.
+        let mut flown = None;
         if !stable {
             // The identified modes destabilise the predictor's own ACS loop. First fallback:
             // fly only the modes the data determine, their residues refitted (the band the
             // identification searched); with none left out the predictor is the same one.
             let band = ident.settings.band_hz;
-            flown = predictor_identification(&mut ident, band, &record, &plan.options)?;
-            if flown.modes.len() < ident.modes.len() {
-                id = self.with_model_rigid_body(&predictor_model(&flown, &record, &truth));
-                stable = self.check_predictor_loop(&id, &flown).is_ok();
+            let kept = predictor_identification(&mut ident, band, &record, &plan.options)?;
+            if kept.modes.len() < ident.modes.len() {
+                id = self.with_model_rigid_body(&predictor_model(&kept, &record, &truth));
+                stable = self.check_predictor_loop(&id, &kept).is_ok();
+                flown = Some(kept);
             }
         }
         if !stable {
@@ -422,7 +424,7 @@ impl Study {
                     }
                 }
             }
-            self.check_predictor_loop(&id, &flown)?;
+            self.check_predictor_loop(&id, flown.as_ref().unwrap_or(&ident))?;
         }
         Ok((id, ident))
     }
