@@ -16,9 +16,11 @@
 //! `sqrt(mean((x - mean(x))^2))` over the same windows, maximised the same way.
 //!
 //! Everything streams, in memory that does not grow with the record and only
-//! up to a cap with the window: [`PeakToPeak`] keeps two monotonic deques (O(1)
-//! amortised per sample, at most [`DEQUE_CAP`] + 1 entries each, exact while no
-//! deque needed more, a rigorous bracket after), [`JitterMeter`] runs any list
+//! up to a cap with the window: [`PeakToPeak`] keeps, for a window shorter than
+//! [`DEQUE_CAP`], van Herk / Gil-Werman blocks (exact, O(1) per sample), and for a
+//! longer one two monotonic deques (O(1) amortised per sample, at most
+//! [`DEQUE_CAP`] + 1 entries each, exact while no deque needed more, a rigorous
+//! bracket after), [`JitterMeter`] runs any list
 //! of windows over one signal (exact RMS from a ring of samples up to
 //! [`EXACT_RMS_MAX_SAMPLES`], bracketed RMS from [`RMS_BLOCKS`] block moments
 //! beyond), and [`JitterBank`] runs one meter per (case, channel) on the chunks
@@ -61,6 +63,7 @@ pub fn window_samples(window_s: f64, dt: f64) -> usize {
 
 /// Default cap `K` on the entries of each monotonic deque of a [`PeakToPeak`].
 ///
+/// Windows shorter than `K` run on blocks instead (exact, `24 w` bytes).
 /// A deque never holds more than `K + 1` entries; while none has needed more
 /// than `K`, the peak-to-peak is exact. Real oscillating signals keep the
 /// deques short; slow drifts do not (docs/jitter.md has the lengths measured
@@ -238,17 +241,144 @@ impl SlidingMax {
     }
 }
 
+/// `newer` if it is at least `older`, else `older`: the maximum of two samples that, on a
+/// tie, keeps the newer one, as a monotonic deque does (it pops the equal older entry).
+/// Only the sign of a zero can tell them apart, and this keeps it the deque's.
+#[inline(always)]
+fn newest_max(older: f64, newer: f64) -> f64 {
+    if newer >= older {
+        newer
+    } else {
+        older
+    }
+}
+
+/// The pair `[x, -x]` a finite sample adds to the two sliding maxima; a non-finite one
+/// adds `-inf`, which never wins over a finite sample (its windows are poisoned anyway).
+#[inline(always)]
+fn extremes_of(x: f64) -> [f64; 2] {
+    if x.is_finite() {
+        [x, -x]
+    } else {
+        [f64::NEG_INFINITY; 2]
+    }
+}
+
+/// Exact sliding maxima of `x` and `-x` over windows of `w` samples, by van Herk and
+/// Gil-Werman blocks: the record is cut into blocks of `w`, and the window ending at
+/// position `r` of a block is positions `r + 1..w` of the block before (their *suffix*
+/// maxima, computed backward once that block is complete) and positions `0..=r` of its own
+/// (the running *prefix* maxima). Three comparisons a sample and side, no data-dependent
+/// branch, against the deques' pops whose count follows the signal (mispredicted on every
+/// turn of an oscillation): the deque path cost about 35 ns a sample and window on the AMD
+/// EPYC of docs/benchmarks.md, most of a [`JitterMeter`].
+///
+/// The result is the deques' bit for bit: both give the value of the newest finite sample
+/// that attains the window's maximum ([`newest_max`] on every tie), and the maximum of a set
+/// is one of its elements. Memory: `w` samples of the current block and `w` suffix pairs,
+/// 24 bytes a sample of window, within the one deque a side of
+/// [`PeakToPeak::heap_bound_bytes`] (32 bytes a sample).
+#[derive(Debug, Clone)]
+struct BlockExtremes {
+    w: usize,
+    /// The current block's samples so far (its length is the position of the next).
+    block: Vec<f64>,
+    /// Maxima of `[x, -x]` over the current block so far.
+    prefix: [f64; 2],
+    /// `suffix[j]`: maxima of `[x, -x]` over positions `j..w` of the previous block;
+    /// empty until the first block is complete.
+    suffix: Vec<[f64; 2]>,
+}
+
+impl BlockExtremes {
+    fn new(w: usize) -> Self {
+        Self {
+            w,
+            block: Vec::new(),
+            prefix: [f64::NEG_INFINITY; 2],
+            suffix: Vec::new(),
+        }
+    }
+
+    /// Adds sample `x`; returns the maxima of `[x, -x]` over the window ending at it (all
+    /// the samples so far while fewer than `w` have come; `-inf` for a side with no finite
+    /// sample in the window).
+    fn push(&mut self, x: f64) -> [f64; 2] {
+        let v = extremes_of(x);
+        self.prefix = [
+            newest_max(self.prefix[0], v[0]),
+            newest_max(self.prefix[1], v[1]),
+        ];
+        if self.block.len() == self.block.capacity() {
+            // Grow geometrically but never past one block.
+            let extra = self.block.len().max(16).min(self.w - self.block.len());
+            self.block.reserve_exact(extra);
+        }
+        self.block.push(x);
+        let r = self.block.len();
+        // The window ending at position r - 1 takes positions r.. of the previous block.
+        let out = match self.suffix.get(r) {
+            Some(older) => [
+                newest_max(older[0], self.prefix[0]),
+                newest_max(older[1], self.prefix[1]),
+            ],
+            None => self.prefix,
+        };
+        if r == self.w {
+            self.finish_block();
+        }
+        out
+    }
+
+    /// The suffix maxima of the block just completed, newest first; starts the next block.
+    fn finish_block(&mut self) {
+        if self.suffix.is_empty() {
+            self.suffix.reserve_exact(self.w);
+            self.suffix.resize(self.w, [f64::NEG_INFINITY; 2]);
+        }
+        let mut acc = [f64::NEG_INFINITY; 2];
+        for (s, &x) in self.suffix.iter_mut().zip(&self.block).rev() {
+            let v = extremes_of(x);
+            acc = [newest_max(v[0], acc[0]), newest_max(v[1], acc[1])];
+            *s = acc;
+        }
+        self.block.clear();
+        self.prefix = [f64::NEG_INFINITY; 2];
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.block.capacity() * std::mem::size_of::<f64>()
+            + self.suffix.capacity() * std::mem::size_of::<[f64; 2]>()
+    }
+}
+
+/// How a [`PeakToPeak`] keeps its window maxima.
+#[derive(Debug, Clone)]
+enum Extremes {
+    /// Windows shorter than the deque cap: exact, by blocks.
+    Blocks(BlockExtremes),
+    /// Windows of at least the cap: monotonic deques, bracketed once one passes the cap.
+    Deques {
+        max_side: SlidingMax,
+        /// Fed `-x`: its maximum is minus the window minimum.
+        min_side: SlidingMax,
+    },
+}
+
 /// Streaming sliding-window peak-to-peak over windows of `w` samples, in
 /// bounded memory.
 ///
 /// Each [`push`](Self::push) returns the peak-to-peak (max - min) of the window
 /// of `w` samples ending at that sample; while fewer than `w` samples have been
-/// seen, of all the samples so far. Two monotonic deques (a decreasing one for
-/// the maximum, an increasing one for the minimum) give O(1) amortised time per
-/// sample.
+/// seen, of all the samples so far. A window shorter than the cap `K`
+/// ([`DEQUE_CAP`] unless set with [`with_deque_cap`](Self::with_deque_cap)) is
+/// exact, from van Herk / Gil-Werman blocks (O(1) per sample, no data-dependent
+/// branch; bit for bit the plain monotonic-deque result); a longer one keeps two
+/// monotonic deques (a decreasing one for the maximum, an increasing one for the
+/// minimum), O(1) amortised time per sample.
 ///
-/// **Memory bound.** Each deque holds at most `min(w, K) + 1` entries
-/// (`K` = [`DEQUE_CAP`] unless set with [`with_deque_cap`](Self::with_deque_cap)).
+/// **Memory bound.** The blocks hold `w` samples and `w` suffix pairs; each deque
+/// holds at most `min(w, K) + 1` entries.
 /// While no deque has needed more than `K`, the result is exact (bit for bit the
 /// plain monotonic-deque result). When one would, that side switches to a
 /// rigorous bracket: an upper deque whose adjacent pairs are merged
@@ -275,9 +405,7 @@ pub struct PeakToPeak {
     max_len: usize,
     /// Samples seen.
     count: u64,
-    max_side: SlidingMax,
-    /// Fed `-x`: its maximum is minus the window minimum.
-    min_side: SlidingMax,
+    extremes: Extremes,
     /// Index of the latest non-finite sample.
     last_bad: Option<u64>,
     /// `[lower, upper]` peak-to-peak of the latest window.
@@ -297,13 +425,36 @@ impl PeakToPeak {
     pub fn with_deque_cap(window_samples: usize, cap: usize) -> Self {
         let w = window_samples.max(1);
         let cap = cap.max(2);
+        // A deque holds at most w + 1 entries, so below the cap it would never compress.
+        let extremes = if w < cap {
+            Extremes::Blocks(BlockExtremes::new(w))
+        } else {
+            Extremes::Deques {
+                max_side: SlidingMax::new(),
+                min_side: SlidingMax::new(),
+            }
+        };
+        Self::with_extremes(w, cap, extremes)
+    }
+
+    /// A tracker on monotonic deques whatever the window (the path of windows of at least
+    /// the cap), for tests that compare it with the blocks.
+    #[cfg(test)]
+    fn deques_only(window_samples: usize, cap: usize) -> Self {
+        let extremes = Extremes::Deques {
+            max_side: SlidingMax::new(),
+            min_side: SlidingMax::new(),
+        };
+        Self::with_extremes(window_samples.max(1), cap.max(2), extremes)
+    }
+
+    fn with_extremes(w: usize, cap: usize, extremes: Extremes) -> Self {
         Self {
             w,
             cap,
             max_len: w.min(cap) + 1,
             count: 0,
-            max_side: SlidingMax::new(),
-            min_side: SlidingMax::new(),
+            extremes,
             last_bad: None,
             latest: [f64::NAN; 2],
             best_full: [f64::NEG_INFINITY; 2],
@@ -329,25 +480,33 @@ impl PeakToPeak {
         self.count += 1;
         // First index inside the window ending at i.
         let start = self.count.saturating_sub(self.w as u64);
-        if x.is_finite() {
-            self.max_side.push(i, x, self.cap, self.max_len);
-            // Negation is exact, so this side is the minimum deque of the plain algorithm mirrored.
-            self.min_side.push(i, -x, self.cap, self.max_len);
-        } else {
-            // Kept out of the deques: comparisons with NaN would break their order.
+        if !x.is_finite() {
             self.last_bad = Some(i);
         }
-        self.max_side.expire(start);
-        self.min_side.expire(start);
-        let pp = match (
-            self.last_bad,
-            self.max_side.fronts(),
-            self.min_side.fronts(),
-        ) {
-            (Some(b), _, _) if b >= start => [f64::NAN; 2],
+        let fronts = match &mut self.extremes {
+            Extremes::Blocks(b) => {
+                let [max, neg_min] = b.push(x);
+                Some(((max, max), (neg_min, neg_min)))
+            }
+            Extremes::Deques { max_side, min_side } => {
+                if x.is_finite() {
+                    max_side.push(i, x, self.cap, self.max_len);
+                    // Negation is exact, so this side is the minimum deque of the plain
+                    // algorithm mirrored.
+                    min_side.push(i, -x, self.cap, self.max_len);
+                }
+                // A non-finite sample is kept out of the deques: comparisons with NaN
+                // would break their order.
+                max_side.expire(start);
+                min_side.expire(start);
+                max_side.fronts().zip(min_side.fronts())
+            }
+        };
+        let pp = match (self.last_bad, fronts) {
+            (Some(b), _) if b >= start => [f64::NAN; 2],
             // hi + (-lo) is hi - lo in IEEE arithmetic: bitwise the plain result while exact.
             // Upper: the max side's upper bound less the min's lower bound; lower: the reverse.
-            (_, Some((max_hi, max_lo)), Some((neg_min_hi, neg_min_lo))) => {
+            (_, Some(((max_hi, max_lo), (neg_min_hi, neg_min_lo)))) => {
                 [max_lo + neg_min_lo, max_hi + neg_min_hi]
             }
             // Unreachable: a window without a bad sample holds at least one finite one,
@@ -384,7 +543,12 @@ impl PeakToPeak {
     /// Whether a deque has passed the cap, so that results may be bracketed
     /// rather than exact (see [`max_full_bounds`](Self::max_full_bounds)).
     pub fn compressed(&self) -> bool {
-        self.max_side.compressed() || self.min_side.compressed()
+        match &self.extremes {
+            Extremes::Blocks(_) => false,
+            Extremes::Deques { max_side, min_side } => {
+                max_side.compressed() || min_side.compressed()
+            }
+        }
     }
 
     /// The maximum peak-to-peak over all full windows; if the record is shorter
@@ -410,14 +574,20 @@ impl PeakToPeak {
         }
     }
 
-    /// Heap bytes held now (the deques' allocations).
+    /// Heap bytes held now (the blocks' or the deques' allocations).
     pub fn heap_bytes(&self) -> usize {
-        self.max_side.heap_bytes() + self.min_side.heap_bytes()
+        match &self.extremes {
+            Extremes::Blocks(b) => b.heap_bytes(),
+            Extremes::Deques { max_side, min_side } => {
+                max_side.heap_bytes() + min_side.heap_bytes()
+            }
+        }
     }
 
     /// Worst-case heap bytes of a tracker of `window_samples` samples with deque
     /// cap `cap`: two sides of one deque of `min(w, K) + 1` entries, two once a
-    /// deque can pass the cap (`w >= K`), 16 bytes an entry.
+    /// deque can pass the cap (`w >= K`), 16 bytes an entry. (Below the cap the
+    /// blocks hold less: 24 bytes a sample of window.)
     pub fn heap_bound_bytes(window_samples: usize, cap: usize) -> u64 {
         let (w, cap) = (window_samples.max(1) as u64, cap.max(2) as u64);
         let deques_per_side = if w >= cap { 2 } else { 1 };
@@ -819,6 +989,84 @@ enum WindowRms {
     Blocks(BlockMoments),
 }
 
+/// The last `cap` samples of a record, oldest overwritten first, for the exact-RMS windows:
+/// the leaving sample of each window's Welford update and the window's samples for its
+/// periodic recompute. Slots are kept incrementally, so no sample needs an integer division
+/// (the `u64` remainders, three a sample and one per recomputed sample, took 12-15 % of a
+/// meter's time on the bench's windows, `benches/jitter_meter.rs`). Storage grows geometrically up to `cap` as
+/// samples arrive, so a short record holds only what it has seen.
+#[derive(Debug, Clone)]
+struct SampleRing {
+    buf: Vec<f64>,
+    /// Samples kept (0: no ring).
+    cap: usize,
+    /// Slot the next sample goes to (`count % cap`).
+    next: usize,
+}
+
+impl SampleRing {
+    fn new(cap: usize) -> Self {
+        Self {
+            buf: Vec::new(),
+            cap,
+            next: 0,
+        }
+    }
+
+    /// Stores the next sample (nothing when `cap` is 0).
+    fn push(&mut self, x: f64) {
+        if self.cap == 0 {
+            return;
+        }
+        if self.next == self.buf.len() {
+            if self.buf.len() == self.buf.capacity() {
+                // Grow geometrically but never past `cap`.
+                let extra = self.buf.len().max(16).min(self.cap - self.buf.len());
+                self.buf.reserve_exact(extra);
+            }
+            self.buf.push(x);
+        } else {
+            self.buf[self.next] = x;
+        }
+        self.next += 1;
+        if self.next == self.cap {
+            self.next = 0;
+        }
+    }
+
+    /// Slot of the sample pushed `ago` pushes back (`1` the newest), `1 <= ago <= cap`.
+    fn slot_ago(&self, ago: usize) -> usize {
+        debug_assert!(ago >= 1 && ago <= self.cap);
+        if self.next >= ago {
+            self.next - ago
+        } else {
+            self.next + self.cap - ago
+        }
+    }
+
+    /// The sample pushed `ago` pushes back; it must still be held (`ago <= cap`, and at
+    /// least `ago` samples pushed).
+    fn ago(&self, ago: usize) -> f64 {
+        self.buf[self.slot_ago(ago)]
+    }
+
+    /// The newest `n` samples, oldest first (`1 <= n <= cap`, at least `n` pushed).
+    fn latest(&self, n: usize) -> impl Iterator<Item = f64> + Clone + '_ {
+        let s = self.slot_ago(n);
+        // Until the first wrap `buf` ends at `next`; after it, the window may wrap once.
+        let (older, newer) = if s + n <= self.buf.len() {
+            (&self.buf[s..s + n], &self.buf[..0])
+        } else {
+            (&self.buf[s..], &self.buf[..n - (self.buf.len() - s)])
+        };
+        older.iter().chain(newer).copied()
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.buf.capacity() * std::mem::size_of::<f64>()
+    }
+}
+
 /// One window of a [`JitterMeter`].
 #[derive(Debug, Clone)]
 struct MeterWindow {
@@ -863,7 +1111,8 @@ impl MeterWindow {
 /// O(1) amortised per sample and window. Memory does not grow with the record
 /// and only up to a cap with the window length
 /// ([`memory_bound_bytes`](Self::memory_bound_bytes)): each window's
-/// [`PeakToPeak`] deques (at most `min(w, K) + 1` entries each), a ring of the
+/// [`PeakToPeak`] blocks or deques (`24 w` bytes below the cap, at most
+/// `min(w, K) + 1` entries a deque from it), a ring of the
 /// last `max w + 1` samples for the windows of at most
 /// [`EXACT_RMS_MAX_SAMPLES`] samples (exact RMS), and [`RMS_BLOCKS`] block
 /// moments for each longer one (bracketed RMS).
@@ -871,10 +1120,8 @@ impl MeterWindow {
 pub struct JitterMeter {
     dt: f64,
     windows: Vec<MeterWindow>,
-    /// The last `cap` samples, sample `i` at `i % cap`; grows up to `cap` as samples arrive.
-    ring: Vec<f64>,
-    /// `max w + 1` over the exact-RMS windows; 0 (no ring) if there are none.
-    cap: usize,
+    /// The last `max w + 1` samples over the exact-RMS windows (none if there are none).
+    ring: SampleRing,
     count: u64,
     first_bad: Option<u64>,
     last_bad: Option<u64>,
@@ -927,8 +1174,7 @@ impl JitterMeter {
         Ok(Self {
             dt,
             windows,
-            ring: Vec::new(),
-            cap,
+            ring: SampleRing::new(cap),
             count: 0,
             first_bad: None,
             last_bad: None,
@@ -950,7 +1196,7 @@ impl JitterMeter {
     fn bound_bytes(&self) -> u64 {
         let fixed = std::mem::size_of::<Self>()
             + self.windows.capacity() * std::mem::size_of::<MeterWindow>()
-            + self.cap * std::mem::size_of::<f64>();
+            + self.ring.cap * std::mem::size_of::<f64>();
         let per_window: u64 = self
             .windows
             .iter()
@@ -982,7 +1228,7 @@ impl JitterMeter {
             .sum();
         std::mem::size_of::<Self>()
             + self.windows.capacity() * std::mem::size_of::<MeterWindow>()
-            + self.ring.capacity() * std::mem::size_of::<f64>()
+            + self.ring.heap_bytes()
             + windows
     }
 
@@ -1011,10 +1257,6 @@ impl JitterMeter {
         self.first_bad
     }
 
-    fn ring_at(&self, i: u64) -> f64 {
-        self.ring[(i % self.cap as u64) as usize]
-    }
-
     /// Adds one sample.
     pub fn push(&mut self, x: f64) {
         let i = self.count;
@@ -1023,10 +1265,10 @@ impl JitterMeter {
             self.last_bad = Some(i);
         }
         self.slide_exact_moments(i, x);
-        self.store_in_ring(i, x);
+        self.ring.push(x);
         self.count += 1;
         let count = self.count;
-        let (ring, cap, last_bad) = (&self.ring, self.cap as u64, self.last_bad);
+        let (ring, last_bad) = (&self.ring, self.last_bad);
         for mw in &mut self.windows {
             let w = mw.pp.w;
             let start = count.saturating_sub(w as u64);
@@ -1035,7 +1277,7 @@ impl JitterMeter {
             match &mut mw.rms {
                 WindowRms::Exact(m) => {
                     if m.since_recompute >= w {
-                        m.recompute((start..count).map(|j| ring[(j % cap) as usize]));
+                        m.recompute(ring.latest((count - start) as usize));
                     }
                     let rms = if poisoned {
                         f64::NAN
@@ -1061,7 +1303,7 @@ impl JitterMeter {
                 continue;
             };
             let w = m.w as u64;
-            let leaving = (i >= w).then(|| self.ring_at(i - w));
+            let leaving = (i >= w).then(|| self.ring.ago(w as usize));
             let WindowRms::Exact(m) = &mut self.windows[k].rms else {
                 continue;
             };
@@ -1072,24 +1314,6 @@ impl JitterMeter {
                 m.add(x);
             }
             m.since_recompute += 1;
-        }
-    }
-
-    /// Writes sample `i` into the ring (none when no window needs it).
-    fn store_in_ring(&mut self, i: u64, x: f64) {
-        if self.cap == 0 {
-            return;
-        }
-        let slot = (i % self.cap as u64) as usize;
-        if slot == self.ring.len() {
-            if self.ring.len() == self.ring.capacity() {
-                // Grow geometrically but never past `cap`.
-                let extra = self.ring.len().max(16).min(self.cap - self.ring.len());
-                self.ring.reserve_exact(extra);
-            }
-            self.ring.push(x);
-        } else {
-            self.ring[slot] = x;
         }
     }
 
@@ -1300,9 +1524,11 @@ impl JitterBank {
             .par_chunks_mut(p)
             .zip(data.par_chunks(steps * stride))
             .for_each(|(meters, case_data)| {
-                for (ch, meter) in meters.iter_mut().enumerate() {
-                    for row in case_data.chunks_exact(stride) {
-                        meter.push(row[ch]);
+                // Row by row, so that the channels' update chains (a division a step
+                // each) overlap; each meter still gets its own samples in order.
+                for row in case_data.chunks_exact(stride) {
+                    for (meter, &x) in meters.iter_mut().zip(row) {
+                        meter.push(x);
                     }
                 }
             });
@@ -1754,6 +1980,52 @@ mod tests {
                 let want = brute_force_rms(&x, wl);
                 prop_assert!((ri.rms * ri.rms - want * want).abs() <= RMS_SQ_TOL * scale * scale,
                     "rms {} vs {} (w {}, n {})", ri.rms, want, wl, x.len());
+            }
+        }
+
+        #[test]
+        fn blocks_give_the_deques_bits(
+            x in prop::collection::vec(
+                prop::sample::select(vec![0.0, -0.0, 1.0, -1.0, 2.5, 1e-300, f64::NAN,
+                                          f64::INFINITY, f64::NEG_INFINITY]),
+                0..400),
+            smooth in prop::collection::vec(-3.0..3.0f64, 0..400),
+            w in 1usize..60,
+        ) {
+            // Few distinct values, both zeros and non-finite samples: every tie and every
+            // poisoned window the two paths could resolve differently. The deques are exact
+            // here (w + 1 <= cap), so they are the plain monotonic-deque algorithm.
+            for signal in [&x, &smooth] {
+                let mut blocks = PeakToPeak::new(w);
+                let mut deques = PeakToPeak::deques_only(w, DEQUE_CAP);
+                prop_assert!(matches!(blocks.extremes, Extremes::Blocks(_)));
+                for &v in signal.iter() {
+                    prop_assert_eq!(blocks.push(v).to_bits(), deques.push(v).to_bits());
+                    prop_assert_eq!(blocks.current_bounds().map(f64::to_bits),
+                                    deques.current_bounds().map(f64::to_bits));
+                }
+                prop_assert_eq!(blocks.max_full_bounds().map(f64::to_bits),
+                                deques.max_full_bounds().map(f64::to_bits));
+                prop_assert!(!blocks.compressed() && !deques.compressed());
+                prop_assert!(blocks.heap_bytes() as u64 <= PeakToPeak::heap_bound_bytes(w, DEQUE_CAP));
+            }
+        }
+
+        #[test]
+        fn the_ring_holds_the_latest_samples_in_order(cap in 1usize..40, n in 0usize..130) {
+            // Against the whole record kept: every `ago` and every `latest` window, before
+            // and after the first wrap and with a window that wraps.
+            let xs: Vec<f64> = (0..n).map(|k| k as f64 * 0.5 - 3.0).collect();
+            let mut ring = SampleRing::new(cap);
+            for (i, &x) in xs.iter().enumerate() {
+                ring.push(x);
+                let seen = i + 1;
+                for ago in 1..=cap.min(seen) {
+                    prop_assert_eq!(ring.ago(ago), xs[seen - ago]);
+                    let got: Vec<f64> = ring.latest(ago).collect();
+                    prop_assert_eq!(&got[..], &xs[seen - ago..seen]);
+                }
+                prop_assert!(ring.heap_bytes() <= cap.max(16) * 8);
             }
         }
 
