@@ -63,7 +63,7 @@ pub fn window_samples(window_s: f64, dt: f64) -> usize {
 
 /// Default cap `K` on the entries of each monotonic deque of a [`PeakToPeak`].
 ///
-/// Windows shorter than `K` run on blocks instead (exact, `24 w` bytes).
+/// Windows shorter than `K` run on blocks instead (exact, `16 w` bytes).
 /// A deque never holds more than `K + 1` entries; while none has needed more
 /// than `K`, the peak-to-peak is exact. Real oscillating signals keep the
 /// deques short; slow drifts do not (docs/jitter.md has the lengths measured
@@ -275,28 +275,35 @@ fn extremes_of(x: f64) -> [f64; 2] {
 ///
 /// The result is the deques' bit for bit: both give the value of the newest finite sample
 /// that attains the window's maximum ([`newest_max`] on every tie), and the maximum of a set
-/// is one of its elements. Memory: `w` samples of the current block and `w` suffix pairs,
-/// 24 bytes a sample of window, within the one deque a side of
-/// [`PeakToPeak::heap_bound_bytes`] (32 bytes a sample).
+/// is one of its elements.
+///
+/// One array of `w` slots serves both blocks: sample `r` of the current block is read from
+/// slot `r + 1`'s suffix (the previous block's) and then written into slot `r`, whose suffix
+/// was last read one sample earlier; when the block is complete its slots turn into its
+/// suffix maxima in place. Memory: 16 bytes a sample of window, half the one deque a side
+/// of [`PeakToPeak::heap_bound_bytes`].
 #[derive(Debug, Clone)]
 struct BlockExtremes {
     w: usize,
-    /// The current block's samples so far (its length is the position of the next).
-    block: Vec<f64>,
+    /// Slots `0..r`: `[x, -x]` of the current block's samples so far; slots `r + 1..`: the
+    /// previous block's suffix maxima (once a block is complete).
+    slots: Vec<[f64; 2]>,
+    /// Position of the next sample in its block.
+    r: usize,
+    /// Whether a block is complete, so that the slots past `r` hold suffix maxima.
+    have_suffix: bool,
     /// Maxima of `[x, -x]` over the current block so far.
     prefix: [f64; 2],
-    /// `suffix[j]`: maxima of `[x, -x]` over positions `j..w` of the previous block;
-    /// empty until the first block is complete.
-    suffix: Vec<[f64; 2]>,
 }
 
 impl BlockExtremes {
     fn new(w: usize) -> Self {
         Self {
             w,
-            block: Vec::new(),
+            slots: Vec::new(),
+            r: 0,
+            have_suffix: false,
             prefix: [f64::NEG_INFINITY; 2],
-            suffix: Vec::new(),
         }
     }
 
@@ -304,51 +311,50 @@ impl BlockExtremes {
     /// the samples so far while fewer than `w` have come; `-inf` for a side with no finite
     /// sample in the window).
     fn push(&mut self, x: f64) -> [f64; 2] {
-        let v = extremes_of(x);
+        let (r, v) = (self.r, extremes_of(x));
         self.prefix = [
             newest_max(self.prefix[0], v[0]),
             newest_max(self.prefix[1], v[1]),
         ];
-        if self.block.len() == self.block.capacity() {
-            // Grow geometrically but never past one block.
-            let extra = self.block.len().max(16).min(self.w - self.block.len());
-            self.block.reserve_exact(extra);
-        }
-        self.block.push(x);
-        let r = self.block.len();
-        // The window ending at position r - 1 takes positions r.. of the previous block.
-        let out = match self.suffix.get(r) {
-            Some(older) => [
+        // The window ending at position r takes positions r + 1.. of the previous block.
+        let out = match self.slots.get(r + 1) {
+            Some(older) if self.have_suffix => [
                 newest_max(older[0], self.prefix[0]),
                 newest_max(older[1], self.prefix[1]),
             ],
-            None => self.prefix,
+            _ => self.prefix,
         };
-        if r == self.w {
+        if r < self.slots.len() {
+            self.slots[r] = v;
+        } else {
+            if self.slots.len() == self.slots.capacity() {
+                // Grow geometrically but never past one block.
+                let extra = self.slots.len().max(16).min(self.w - self.slots.len());
+                self.slots.reserve_exact(extra);
+            }
+            self.slots.push(v);
+        }
+        self.r += 1;
+        if self.r == self.w {
             self.finish_block();
         }
         out
     }
 
-    /// The suffix maxima of the block just completed, newest first; starts the next block.
+    /// Turns the block just completed into its suffix maxima, newest first; starts the next.
     fn finish_block(&mut self) {
-        if self.suffix.is_empty() {
-            self.suffix.reserve_exact(self.w);
-            self.suffix.resize(self.w, [f64::NEG_INFINITY; 2]);
-        }
         let mut acc = [f64::NEG_INFINITY; 2];
-        for (s, &x) in self.suffix.iter_mut().zip(&self.block).rev() {
-            let v = extremes_of(x);
-            acc = [newest_max(v[0], acc[0]), newest_max(v[1], acc[1])];
+        for s in self.slots.iter_mut().rev() {
+            acc = [newest_max(s[0], acc[0]), newest_max(s[1], acc[1])];
             *s = acc;
         }
-        self.block.clear();
+        self.r = 0;
+        self.have_suffix = true;
         self.prefix = [f64::NEG_INFINITY; 2];
     }
 
     fn heap_bytes(&self) -> usize {
-        self.block.capacity() * std::mem::size_of::<f64>()
-            + self.suffix.capacity() * std::mem::size_of::<[f64; 2]>()
+        self.slots.capacity() * std::mem::size_of::<[f64; 2]>()
     }
 }
 
@@ -377,7 +383,7 @@ enum Extremes {
 /// monotonic deques (a decreasing one for the maximum, an increasing one for the
 /// minimum), O(1) amortised time per sample.
 ///
-/// **Memory bound.** The blocks hold `w` samples and `w` suffix pairs; each deque
+/// **Memory bound.** The blocks hold `w` pairs (16 bytes each); each deque
 /// holds at most `min(w, K) + 1` entries.
 /// While no deque has needed more than `K`, the result is exact (bit for bit the
 /// plain monotonic-deque result). When one would, that side switches to a
@@ -587,7 +593,7 @@ impl PeakToPeak {
     /// Worst-case heap bytes of a tracker of `window_samples` samples with deque
     /// cap `cap`: two sides of one deque of `min(w, K) + 1` entries, two once a
     /// deque can pass the cap (`w >= K`), 16 bytes an entry. (Below the cap the
-    /// blocks hold less: 24 bytes a sample of window.)
+    /// blocks hold less: 16 bytes a sample of window.)
     pub fn heap_bound_bytes(window_samples: usize, cap: usize) -> u64 {
         let (w, cap) = (window_samples.max(1) as u64, cap.max(2) as u64);
         let deques_per_side = if w >= cap { 2 } else { 1 };
@@ -1111,7 +1117,7 @@ impl MeterWindow {
 /// O(1) amortised per sample and window. Memory does not grow with the record
 /// and only up to a cap with the window length
 /// ([`memory_bound_bytes`](Self::memory_bound_bytes)): each window's
-/// [`PeakToPeak`] blocks or deques (`24 w` bytes below the cap, at most
+/// [`PeakToPeak`] blocks or deques (`16 w` bytes below the cap, at most
 /// `min(w, K) + 1` entries a deque from it), a ring of the
 /// last `max w + 1` samples for the windows of at most
 /// [`EXACT_RMS_MAX_SAMPLES`] samples (exact RMS), and [`RMS_BLOCKS`] block
