@@ -2,15 +2,18 @@
 //! chunk update, on the bench's windows (0.1 s and 1 s at 1 ms) and signal class (a few
 //! sines, lightly noisy), in samples per second (`Throughput::Elements`).
 //!
-//! This is the work `mmcsim bench` and every study do beside the integrator for each LOS
-//! row, case and step: on an f32 bench it weighed about half the kernel (docs/benchmarks.md).
+//! This is the work `mmcsim bench` does beside the integrator for each LOS row, case and
+//! step: on an f32 bench it weighed about half the kernel (docs/benchmarks.md). Both its
+//! windows run on blocks (shorter than `DEQUE_CAP`); a study's 9 s window and the report's
+//! longer ones run on deques and are timed by `cargo run --release --example
+//! jitter_throughput`. The bank runs on rayon's default pool: its rate scales with the cores.
 //!
 //! `cargo bench --bench jitter_meter`
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use mmcsim::jitter::{JitterBank, JitterMeter};
+use mmcsim::jitter::{window_samples, JitterBank, JitterMeter, PeakToPeak};
 
 const DT: f64 = 1e-3;
 const WINDOWS_S: [f64; 2] = [0.1, 1.0];
@@ -54,13 +57,13 @@ fn bench_meter(c: &mut Criterion) {
     });
     g.bench_function("peak-to-peak only, 0.1 s + 1 s", |b| {
         b.iter(|| {
-            let mut a = mmcsim::jitter::PeakToPeak::new(100);
-            let mut c = mmcsim::jitter::PeakToPeak::new(1000);
+            let mut short = PeakToPeak::new(window_samples(WINDOWS_S[0], DT));
+            let mut long = PeakToPeak::new(window_samples(WINDOWS_S[1], DT));
             for &x in black_box(&xs) {
-                a.push(x);
-                c.push(x);
+                short.push(x);
+                long.push(x);
             }
-            black_box((a.max_full(), c.max_full()))
+            black_box((short.max_full(), long.max_full()))
         })
     });
     g.finish();

@@ -17,8 +17,9 @@
 //!
 //! Everything streams, in memory that does not grow with the record and only
 //! up to a cap with the window: [`PeakToPeak`] keeps, for a window shorter than
-//! [`DEQUE_CAP`], van Herk / Gil-Werman blocks (exact, O(1) per sample), and for a
-//! longer one two monotonic deques (O(1) amortised per sample, at most
+//! [`DEQUE_CAP`], van Herk / Gil-Werman blocks (exact, O(1) amortised per sample,
+//! whatever the signal), and for one of at least the cap two monotonic deques (O(1)
+//! amortised per sample, at most
 //! [`DEQUE_CAP`] + 1 entries each, exact while no deque needed more, a rigorous
 //! bracket after), [`JitterMeter`] runs any list
 //! of windows over one signal (exact RMS from a ring of samples up to
@@ -270,8 +271,10 @@ fn extremes_of(x: f64) -> [f64; 2] {
 /// maxima, computed backward once that block is complete) and positions `0..=r` of its own
 /// (the running *prefix* maxima). Three comparisons a sample and side, no data-dependent
 /// branch, against the deques' pops whose count follows the signal (mispredicted on every
-/// turn of an oscillation): the deque path cost about 35 ns a sample and window on the AMD
-/// EPYC of docs/benchmarks.md, most of a [`JitterMeter`].
+/// turn of an oscillation): on the AMD EPYC of docs/benchmarks.md the two trackers of a
+/// 0.1 s + 1 s meter took 50-53 ns a sample on deques, 18-22 on blocks (`cargo bench
+/// --bench jitter_meter`). O(w) work at each block's end: O(1) amortised, whatever the
+/// signal.
 ///
 /// The result is the deques' bit for bit: both give the value of the newest finite sample
 /// that attains the window's maximum ([`newest_max`] on every tie), and the maximum of a set
@@ -286,12 +289,11 @@ fn extremes_of(x: f64) -> [f64; 2] {
 struct BlockExtremes {
     w: usize,
     /// Slots `0..r`: `[x, -x]` of the current block's samples so far; slots `r + 1..`: the
-    /// previous block's suffix maxima (once a block is complete).
+    /// previous block's suffix maxima. During the first block there are only `r` slots, so
+    /// no suffix is read before a block is complete.
     slots: Vec<[f64; 2]>,
     /// Position of the next sample in its block.
     r: usize,
-    /// Whether a block is complete, so that the slots past `r` hold suffix maxima.
-    have_suffix: bool,
     /// Maxima of `[x, -x]` over the current block so far.
     prefix: [f64; 2],
 }
@@ -302,7 +304,6 @@ impl BlockExtremes {
             w,
             slots: Vec::new(),
             r: 0,
-            have_suffix: false,
             prefix: [f64::NEG_INFINITY; 2],
         }
     }
@@ -318,7 +319,7 @@ impl BlockExtremes {
         ];
         // The window ending at position r takes positions r + 1.. of the previous block.
         let out = match self.slots.get(r + 1) {
-            Some(older) if self.have_suffix => [
+            Some(older) => [
                 newest_max(older[0], self.prefix[0]),
                 newest_max(older[1], self.prefix[1]),
             ],
@@ -349,7 +350,6 @@ impl BlockExtremes {
             *s = acc;
         }
         self.r = 0;
-        self.have_suffix = true;
         self.prefix = [f64::NEG_INFINITY; 2];
     }
 
@@ -378,8 +378,9 @@ enum Extremes {
 /// of `w` samples ending at that sample; while fewer than `w` samples have been
 /// seen, of all the samples so far. A window shorter than the cap `K`
 /// ([`DEQUE_CAP`] unless set with [`with_deque_cap`](Self::with_deque_cap)) is
-/// exact, from van Herk / Gil-Werman blocks (O(1) per sample, no data-dependent
-/// branch; bit for bit the plain monotonic-deque result); a longer one keeps two
+/// exact, from van Herk / Gil-Werman blocks (O(1) amortised per sample, no
+/// data-dependent branch; bit for bit the plain monotonic-deque result); one of at least
+/// the cap keeps two
 /// monotonic deques (a decreasing one for the maximum, an increasing one for the
 /// minimum), O(1) amortised time per sample.
 ///
@@ -1192,7 +1193,8 @@ impl JitterMeter {
     /// allocation it can reach (allocator overhead aside). For sizing batches.
     ///
     /// Per window of `w` samples: `2 x (1 or 2) x (min(w, K) + 1) x 16` bytes of
-    /// deques ([`PeakToPeak::heap_bound_bytes`]), plus `floor(w / B) x 24 <= NB x 24`
+    /// deques ([`PeakToPeak::heap_bound_bytes`]; a window below the cap holds at most
+    /// `16 w` bytes of blocks instead), plus `floor(w / B) x 24 <= NB x 24`
     /// bytes of blocks if `w > R`; plus `8 (max w + 1)` bytes of ring over the
     /// windows with `w <= R`. Errors as [`new`](Self::new).
     pub fn memory_bound_bytes(dt: f64, windows_s: &[f64]) -> Result<u64> {
@@ -1477,10 +1479,10 @@ impl JitterBank {
             return Ok(());
         }
         let feed = |(meters, case_data): (&mut [JitterMeter], &[f64])| {
-            // Channel-outer keeps one meter's state hot in cache while it walks its strided samples.
-            for (ch, meter) in meters.iter_mut().enumerate() {
-                for s in 0..steps {
-                    meter.push(case_data[s * p + ch]);
+            // Row by row, as in `push_rows_parallel`: the channels' update chains overlap.
+            for row in case_data.chunks_exact(p) {
+                for (meter, &x) in meters.iter_mut().zip(row) {
+                    meter.push(x);
                 }
             }
         };
@@ -1962,8 +1964,8 @@ mod tests {
 
         #[test]
         fn streaming_matches_brute_force(x in signal_strategy(), w in 1usize..200) {
-            // p-p: the deques pick the same extreme samples as the scan, and the single
-            // subtraction rounds the same way, so the results are bitwise equal.
+            // p-p: the blocks (w < K here) pick the same extreme samples as the scan, and
+            // the single subtraction rounds the same way, so the results are bitwise equal.
             let mut t = PeakToPeak::new(w);
             let hist: Vec<f64> = x.iter().map(|&v| t.push(v)).collect();
             prop_assert_eq!(t.max_full(), brute_force_peak_to_peak(&x, w));
@@ -1991,29 +1993,51 @@ mod tests {
 
         #[test]
         fn blocks_give_the_deques_bits(
-            x in prop::collection::vec(
-                prop::sample::select(vec![0.0, -0.0, 1.0, -1.0, 2.5, 1e-300, f64::NAN,
-                                          f64::INFINITY, f64::NEG_INFINITY]),
-                0..400),
+            ties in prop::collection::vec(
+                prop::sample::select(vec![0.0, -0.0, 1.0, -1.0, 2.5]), 0..400),
+            rare_bad in prop::collection::vec(
+                (0usize..400, prop::sample::select(vec![f64::NAN, f64::INFINITY,
+                                                         f64::NEG_INFINITY])), 0..3),
             smooth in prop::collection::vec(-3.0..3.0f64, 0..400),
             w in 1usize..60,
         ) {
-            // Few distinct values, both zeros and non-finite samples: every tie and every
-            // poisoned window the two paths could resolve differently. The deques are exact
-            // here (w + 1 <= cap), so they are the plain monotonic-deque algorithm.
-            for signal in [&x, &smooth] {
+            // Few distinct finite values with both zeros (every tie), the same with a rare
+            // non-finite sample (poisoned windows, and windows after them), and a smooth
+            // signal. The deques are exact here (w + 1 <= cap): the plain algorithm.
+            let mut poisoned = ties.clone();
+            for &(at, bad) in &rare_bad {
+                if at < poisoned.len() {
+                    poisoned[at] = bad;
+                }
+            }
+            for signal in [&ties, &poisoned, &smooth] {
                 let mut blocks = PeakToPeak::new(w);
                 let mut deques = PeakToPeak::deques_only(w, DEQUE_CAP);
                 prop_assert!(matches!(blocks.extremes, Extremes::Blocks(_)));
-                for &v in signal.iter() {
+                // The window maxima themselves, against the deques' fronts: the sign of a
+                // zero shows which sample a tie kept (the newest, in both).
+                let mut raw = BlockExtremes::new(w);
+                let (mut max_side, mut min_side) = (SlidingMax::new(), SlidingMax::new());
+                for (i, &v) in signal.iter().enumerate() {
                     prop_assert_eq!(blocks.push(v).to_bits(), deques.push(v).to_bits());
                     prop_assert_eq!(blocks.current_bounds().map(f64::to_bits),
                                     deques.current_bounds().map(f64::to_bits));
+                    let got = raw.push(v);
+                    if v.is_finite() {
+                        max_side.push(i as u64, v, DEQUE_CAP, w + 1);
+                        min_side.push(i as u64, -v, DEQUE_CAP, w + 1);
+                    }
+                    let start = (i as u64 + 1).saturating_sub(w as u64);
+                    max_side.expire(start);
+                    min_side.expire(start);
+                    let want = [max_side.fronts(), min_side.fronts()]
+                        .map(|f| f.map_or(f64::NEG_INFINITY, |(hi, _)| hi));
+                    prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
                 }
                 prop_assert_eq!(blocks.max_full_bounds().map(f64::to_bits),
                                 deques.max_full_bounds().map(f64::to_bits));
                 prop_assert!(!blocks.compressed() && !deques.compressed());
-                prop_assert!(blocks.heap_bytes() as u64 <= PeakToPeak::heap_bound_bytes(w, DEQUE_CAP));
+                prop_assert!(blocks.heap_bytes() <= 16 * w, "{} > 16 x {w}", blocks.heap_bytes());
             }
         }
 
@@ -2031,7 +2055,7 @@ mod tests {
                     let got: Vec<f64> = ring.latest(ago).collect();
                     prop_assert_eq!(&got[..], &xs[seen - ago..seen]);
                 }
-                prop_assert!(ring.heap_bytes() <= cap.max(16) * 8);
+                prop_assert!(ring.heap_bytes() <= cap * 8);
             }
         }
 
