@@ -13,6 +13,7 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use mmcsim::fixtures;
 use mmcsim::jitter::{window_samples, JitterBank, JitterMeter, PeakToPeak};
 
 const DT: f64 = 1e-3;
@@ -27,14 +28,11 @@ const CHUNK: usize = 100;
 
 /// A LOS-like record: three sines (0.2, 7 and 43 Hz) and a small deterministic dither.
 fn signal(n: usize, phase: f64) -> Vec<f64> {
-    let mut seed = 0x9e37_79b9_7f4a_7c15u64 ^ phase.to_bits();
+    let dither = fixtures::sym_vec(&mut fixtures::stream(phase.to_bits()), n);
     (0..n)
         .map(|k| {
             let t = k as f64 * DT;
-            seed = seed
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            let dither = ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-9;
+            let dither = 5e-10 * dither[k];
             let tau = std::f64::consts::TAU;
             1e-7 * (tau * 0.2 * t + phase).sin()
                 + 3e-8 * (tau * 7.0 * t).sin()

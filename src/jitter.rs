@@ -242,6 +242,22 @@ impl SlidingMax {
     }
 }
 
+/// Writes `x` at `slot` of a buffer filled in order up to `bound` entries: overwrites a slot
+/// already there, or appends the next one, growing the allocation geometrically but never
+/// past `bound` (so a short record holds only what it has seen, and the memory bounds hold).
+fn store_bounded<T>(buf: &mut Vec<T>, slot: usize, x: T, bound: usize) {
+    if slot < buf.len() {
+        buf[slot] = x;
+        return;
+    }
+    debug_assert_eq!(slot, buf.len(), "slots are filled in order");
+    if buf.len() == buf.capacity() {
+        let extra = buf.len().max(16).min(bound - buf.len());
+        buf.reserve_exact(extra);
+    }
+    buf.push(x);
+}
+
 /// `newer` if it is at least `older`, else `older`: the maximum of two samples that, on a
 /// tie, keeps the newer one, as a monotonic deque does (it pops the equal older entry).
 /// Only the sign of a zero can tell them apart, and this keeps it the deque's.
@@ -325,16 +341,7 @@ impl BlockExtremes {
             ],
             _ => self.prefix,
         };
-        if r < self.slots.len() {
-            self.slots[r] = v;
-        } else {
-            if self.slots.len() == self.slots.capacity() {
-                // Grow geometrically but never past one block.
-                let extra = self.slots.len().max(16).min(self.w - self.slots.len());
-                self.slots.reserve_exact(extra);
-            }
-            self.slots.push(v);
-        }
+        store_bounded(&mut self.slots, r, v, self.w);
         self.r += 1;
         if self.r == self.w {
             self.finish_block();
@@ -369,6 +376,16 @@ enum Extremes {
         /// Fed `-x`: its maximum is minus the window minimum.
         min_side: SlidingMax,
     },
+}
+
+impl Extremes {
+    /// Empty deques for both sides.
+    fn deques() -> Self {
+        Extremes::Deques {
+            max_side: SlidingMax::new(),
+            min_side: SlidingMax::new(),
+        }
+    }
 }
 
 /// Streaming sliding-window peak-to-peak over windows of `w` samples, in
@@ -436,10 +453,7 @@ impl PeakToPeak {
         let extremes = if w < cap {
             Extremes::Blocks(BlockExtremes::new(w))
         } else {
-            Extremes::Deques {
-                max_side: SlidingMax::new(),
-                min_side: SlidingMax::new(),
-            }
+            Extremes::deques()
         };
         Self::with_extremes(w, cap, extremes)
     }
@@ -448,11 +462,7 @@ impl PeakToPeak {
     /// the cap), for tests that compare it with the blocks.
     #[cfg(test)]
     fn deques_only(window_samples: usize, cap: usize) -> Self {
-        let extremes = Extremes::Deques {
-            max_side: SlidingMax::new(),
-            min_side: SlidingMax::new(),
-        };
-        Self::with_extremes(window_samples.max(1), cap.max(2), extremes)
+        Self::with_extremes(window_samples.max(1), cap.max(2), Extremes::deques())
     }
 
     fn with_extremes(w: usize, cap: usize, extremes: Extremes) -> Self {
@@ -1025,16 +1035,7 @@ impl SampleRing {
         if self.cap == 0 {
             return;
         }
-        if self.next == self.buf.len() {
-            if self.buf.len() == self.buf.capacity() {
-                // Grow geometrically but never past `cap`.
-                let extra = self.buf.len().max(16).min(self.cap - self.buf.len());
-                self.buf.reserve_exact(extra);
-            }
-            self.buf.push(x);
-        } else {
-            self.buf[self.next] = x;
-        }
+        store_bounded(&mut self.buf, self.next, x, self.cap);
         self.next += 1;
         if self.next == self.cap {
             self.next = 0;
