@@ -18,8 +18,9 @@
 //! Everything streams, in memory that does not grow with the record and only
 //! up to a cap with the window: [`PeakToPeak`] keeps, for a window shorter than
 //! [`DEQUE_CAP`], van Herk / Gil-Werman blocks (exact, O(1) amortised per sample,
-//! whatever the signal), and for one of at least the cap two monotonic deques (O(1)
-//! amortised per sample, at most
+//! whatever the signal), up to [`RING_FACTOR`] times the cap two monotonic deques of
+//! slots in a ring of the window's samples (exact, a fixed `12 w` bytes), and for a longer
+//! one two monotonic deques (O(1) amortised per sample, at most
 //! [`DEQUE_CAP`] + 1 entries each, exact while no deque needed more, a rigorous
 //! bracket after), [`JitterMeter`] runs any list
 //! of windows over one signal (exact RMS from a ring of samples up to
@@ -70,6 +71,13 @@ pub fn window_samples(window_s: f64, dt: f64) -> usize {
 /// deques short; slow drifts do not (docs/jitter.md has the lengths measured
 /// on the EOS A-1 scenarios, which chose this value).
 pub const DEQUE_CAP: usize = 2048;
+
+/// Windows from the deque cap `K` up to `RING_FACTOR x K` samples run exactly on
+/// monotonic deques of positions in a ring of the window's samples ([`PeakToPeak`]):
+/// `12 w` bytes, fixed from the start, no more than the capped deques may hold
+/// (`2 x 2 x (K + 1) x 16` bytes, `12 w` at most that for `w <= 5.33 (K + 1)`). At
+/// 1 ms that is every window up to 10.24 s, the report's 9 s one included.
+pub const RING_FACTOR: usize = 5;
 
 /// Longest window, in samples, whose RMS is computed exactly (sliding Welford
 /// over a ring of the window's samples: 8 bytes a sample). Longer windows use
@@ -365,12 +373,109 @@ impl BlockExtremes {
     }
 }
 
+/// Most slots a [`RingExtremes`] may have: slots are `u16` (a larger custom deque cap keeps
+/// longer windows on the capped deques).
+const RING_MAX_SLOTS: usize = 1 << 16;
+
+/// Exact sliding maxima of `x` and `-x` over windows of `w` samples, for windows from the
+/// deque cap `K` to [`RING_FACTOR`] `K`: the plain monotonic deques (a decreasing one for
+/// the maximum, one decreasing in `-x` for the minimum), whose entries are the ring slots
+/// (`u16`) of samples a ring of the latest `w` keeps, instead of `(index, value)` pairs.
+///
+/// Sample `i` goes to slot `i % w`, and the sample it replaces, `i - w`, is the one that
+/// leaves the window: if a deque still holds it, it is that deque's front (entries are in
+/// sample order, and none is older than `i - w`), so a front equal to the slot expires.
+/// A deque never holds more than the `w` samples of a window, so both are allocated once,
+/// at `w` slots, and never grow or compress: **exact for every signal**, in a fixed
+/// `12 w` bytes (8 a sample of ring, 2 a slot of each deque) from the start, whatever the
+/// record (the capped deques reach their bound only on slow drifts, and so later in a
+/// longer record). The pops and the ties are the deques' (`<=`: the newest of equal samples
+/// stays, on the minimum side compared as `-x`), so the result is theirs **bit for bit**.
+/// Non-finite samples are written to the ring but kept out of the deques, as there.
+#[derive(Debug, Clone)]
+struct RingExtremes {
+    /// The latest `w` samples, sample `i` in slot `i % w`.
+    samples: Vec<f64>,
+    /// Slot of the next sample.
+    slot: usize,
+    /// Slots of the maximum's deque, oldest first (values strictly decreasing).
+    max_q: VecDeque<u16>,
+    /// Slots of the minimum's deque, oldest first (values strictly increasing).
+    min_q: VecDeque<u16>,
+}
+
+impl RingExtremes {
+    /// A tracker for windows of `w` samples, `1 <= w <= RING_MAX_SLOTS`.
+    fn new(w: usize) -> Self {
+        assert!(
+            (1..=RING_MAX_SLOTS).contains(&w),
+            "ring slots of a {w}-sample window do not fit u16"
+        );
+        Self {
+            samples: vec![0.0; w],
+            slot: 0,
+            max_q: VecDeque::with_capacity(w),
+            min_q: VecDeque::with_capacity(w),
+        }
+    }
+
+    /// Adds sample `x`; returns the maxima of `[x, -x]` over the window ending at it (all the
+    /// samples so far while fewer than `w` have come; `-inf` for a side with no finite sample
+    /// in the window), as [`BlockExtremes::push`].
+    fn push(&mut self, x: f64) -> [f64; 2] {
+        let s = self.slot;
+        let at = s as u16;
+        // Sample i - w, in slot s, leaves the window ending at sample i.
+        for q in [&mut self.max_q, &mut self.min_q] {
+            if q.front() == Some(&at) {
+                q.pop_front();
+            }
+        }
+        self.samples[s] = x;
+        if x.is_finite() {
+            let v = &self.samples;
+            while self.max_q.back().is_some_and(|&j| v[j as usize] <= x) {
+                self.max_q.pop_back();
+            }
+            self.max_q.push_back(at);
+            // The minimum's deque of the plain algorithm is the maximum's of -x (negation is
+            // exact, and this is its comparison).
+            while self.min_q.back().is_some_and(|&j| -v[j as usize] <= -x) {
+                self.min_q.pop_back();
+            }
+            self.min_q.push_back(at);
+        }
+        self.slot = if s + 1 == self.samples.len() {
+            0
+        } else {
+            s + 1
+        };
+        let front = |q: &VecDeque<u16>, sign: f64| {
+            q.front()
+                .map_or(f64::NEG_INFINITY, |&j| sign * self.samples[j as usize])
+        };
+        [front(&self.max_q, 1.0), front(&self.min_q, -1.0)]
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.samples.capacity() * std::mem::size_of::<f64>()
+            + (self.max_q.capacity() + self.min_q.capacity()) * std::mem::size_of::<u16>()
+    }
+
+    /// The fixed heap bytes of a tracker of `w` samples.
+    fn bound_bytes(w: usize) -> u64 {
+        (w * (std::mem::size_of::<f64>() + 2 * std::mem::size_of::<u16>())) as u64
+    }
+}
+
 /// How a [`PeakToPeak`] keeps its window maxima.
 #[derive(Debug, Clone)]
 enum Extremes {
     /// Windows shorter than the deque cap: exact, by blocks.
     Blocks(BlockExtremes),
-    /// Windows of at least the cap: monotonic deques, bracketed once one passes the cap.
+    /// Windows from the cap to [`RING_FACTOR`] times it: exact, by deques of ring slots.
+    Ring(RingExtremes),
+    /// Longer windows: monotonic deques, bracketed once one passes the cap.
     Deques {
         max_side: SlidingMax,
         /// Fed `-x`: its maximum is minus the window minimum.
@@ -396,13 +501,14 @@ impl Extremes {
 /// seen, of all the samples so far. A window shorter than the cap `K`
 /// ([`DEQUE_CAP`] unless set with [`with_deque_cap`](Self::with_deque_cap)) is
 /// exact, from van Herk / Gil-Werman blocks (O(1) amortised per sample, no
-/// data-dependent branch; bit for bit the plain monotonic-deque result); one of at least
-/// the cap keeps two
+/// data-dependent branch; bit for bit the plain monotonic-deque result); one of the cap
+/// to [`RING_FACTOR`] times it is exact too, from the plain deques holding slots of a ring
+/// of its samples (a fixed `12 w` bytes, bit for bit the same result); a longer one keeps two
 /// monotonic deques (a decreasing one for the maximum, an increasing one for the
 /// minimum), O(1) amortised time per sample.
 ///
-/// **Memory bound.** The blocks hold `w` pairs (16 bytes each); each deque
-/// holds at most `min(w, K) + 1` entries.
+/// **Memory bound.** The blocks hold `w` pairs (16 bytes each), the ring `12 w` bytes;
+/// each deque of a longer window holds at most `K + 1` entries.
 /// While no deque has needed more than `K`, the result is exact (bit for bit the
 /// plain monotonic-deque result). When one would, that side switches to a
 /// rigorous bracket: an upper deque whose adjacent pairs are merged
@@ -452,6 +558,8 @@ impl PeakToPeak {
         // A deque holds at most w + 1 entries, so below the cap it would never compress.
         let extremes = if w < cap {
             Extremes::Blocks(BlockExtremes::new(w))
+        } else if w <= RING_FACTOR * cap && w <= RING_MAX_SLOTS {
+            Extremes::Ring(RingExtremes::new(w))
         } else {
             Extremes::deques()
         };
@@ -503,6 +611,10 @@ impl PeakToPeak {
         let fronts = match &mut self.extremes {
             Extremes::Blocks(b) => {
                 let [max, neg_min] = b.push(x);
+                Some(((max, max), (neg_min, neg_min)))
+            }
+            Extremes::Ring(r) => {
+                let [max, neg_min] = r.push(x);
                 Some(((max, max), (neg_min, neg_min)))
             }
             Extremes::Deques { max_side, min_side } => {
@@ -561,7 +673,7 @@ impl PeakToPeak {
     /// rather than exact (see [`max_full_bounds`](Self::max_full_bounds)).
     pub fn compressed(&self) -> bool {
         match &self.extremes {
-            Extremes::Blocks(_) => false,
+            Extremes::Blocks(_) | Extremes::Ring(_) => false,
             Extremes::Deques { max_side, min_side } => {
                 max_side.compressed() || min_side.compressed()
             }
@@ -595,6 +707,7 @@ impl PeakToPeak {
     pub fn heap_bytes(&self) -> usize {
         match &self.extremes {
             Extremes::Blocks(b) => b.heap_bytes(),
+            Extremes::Ring(r) => r.heap_bytes(),
             Extremes::Deques { max_side, min_side } => {
                 max_side.heap_bytes() + min_side.heap_bytes()
             }
@@ -602,13 +715,17 @@ impl PeakToPeak {
     }
 
     /// Worst-case heap bytes of a tracker of `window_samples` samples with deque
-    /// cap `cap`: two sides of one deque of `min(w, K) + 1` entries, two once a
-    /// deque can pass the cap (`w >= K`), 16 bytes an entry. (Below the cap the
-    /// blocks hold less: 16 bytes a sample of window.)
+    /// cap `cap`: below the cap, two sides of one deque of `w + 1` entries, 16 bytes an
+    /// entry (the blocks that run these windows hold less: 16 bytes a sample of window);
+    /// from the cap to [`RING_FACTOR`] times it, the ring and its two deques of slots,
+    /// `12 w` bytes; beyond, two sides of two deques of `K + 1` entries.
     pub fn heap_bound_bytes(window_samples: usize, cap: usize) -> u64 {
-        let (w, cap) = (window_samples.max(1) as u64, cap.max(2) as u64);
+        let (w, cap) = (window_samples.max(1), cap.max(2));
+        if (cap..=(RING_FACTOR * cap).min(RING_MAX_SLOTS)).contains(&w) {
+            return RingExtremes::bound_bytes(w);
+        }
         let deques_per_side = if w >= cap { 2 } else { 1 };
-        2 * deques_per_side * (w.min(cap) + 1) * ENTRY_BYTES as u64
+        2 * deques_per_side * (w.min(cap) as u64 + 1) * ENTRY_BYTES as u64
     }
 }
 
@@ -1119,8 +1236,8 @@ impl MeterWindow {
 /// O(1) amortised per sample and window. Memory does not grow with the record
 /// and only up to a cap with the window length
 /// ([`memory_bound_bytes`](Self::memory_bound_bytes)): each window's
-/// [`PeakToPeak`] blocks or deques (`16 w` bytes below the cap, at most
-/// `min(w, K) + 1` entries a deque from it), a ring of the
+/// [`PeakToPeak`] blocks, ring or deques (`16 w` bytes below the cap, `12 w` to
+/// [`RING_FACTOR`] times it, at most `K + 1` entries a deque beyond), a ring of the
 /// last `max w + 1` samples for the windows of at most
 /// [`EXACT_RMS_MAX_SAMPLES`] samples (exact RMS), and [`RMS_BLOCKS`] block
 /// moments for each longer one (bracketed RMS).
@@ -1193,9 +1310,9 @@ impl JitterMeter {
     /// arguments, over any record of any length: the struct itself plus every heap
     /// allocation it can reach (allocator overhead aside). For sizing batches.
     ///
-    /// Per window of `w` samples: `2 x (1 or 2) x (min(w, K) + 1) x 16` bytes of
-    /// deques ([`PeakToPeak::heap_bound_bytes`]; a window below the cap holds at most
-    /// `16 w` bytes of blocks instead), plus `floor(w / B) x 24 <= NB x 24`
+    /// Per window of `w` samples: [`PeakToPeak::heap_bound_bytes`] (`2 x (w + 1) x 16`
+    /// below the cap, where the blocks hold at most `16 w`; `12 w` from the cap to
+    /// [`RING_FACTOR`] times it; `2 x 2 x (K + 1) x 16` beyond), plus `floor(w / B) x 24 <= NB x 24`
     /// bytes of blocks if `w > R`; plus `8 (max w + 1)` bytes of ring over the
     /// windows with `w <= R`. Errors as [`new`](Self::new).
     pub fn memory_bound_bytes(dt: f64, windows_s: &[f64]) -> Result<u64> {
@@ -1993,52 +2110,19 @@ mod tests {
         }
 
         #[test]
-        fn blocks_give_the_deques_bits(
-            ties in prop::collection::vec(
-                prop::sample::select(vec![0.0, -0.0, 1.0, -1.0, 2.5]), 0..400),
-            rare_bad in prop::collection::vec(
-                (0usize..400, prop::sample::select(vec![f64::NAN, f64::INFINITY,
-                                                         f64::NEG_INFINITY])), 0..3),
-            smooth in prop::collection::vec(-3.0..3.0f64, 0..400),
-            w in 1usize..60,
-        ) {
-            // Few distinct finite values with both zeros (every tie), the same with a rare
-            // non-finite sample (poisoned windows, and windows after them), and a smooth
-            // signal. The deques are exact here (w + 1 <= cap): the plain algorithm.
-            let mut poisoned = ties.clone();
-            for &(at, bad) in &rare_bad {
-                if at < poisoned.len() {
-                    poisoned[at] = bad;
-                }
-            }
-            for signal in [&ties, &poisoned, &smooth] {
-                let mut blocks = PeakToPeak::new(w);
-                let mut deques = PeakToPeak::deques_only(w, DEQUE_CAP);
-                prop_assert!(matches!(blocks.extremes, Extremes::Blocks(_)));
-                // The window maxima themselves, against the deques' fronts: the sign of a
-                // zero shows which sample a tie kept (the newest, in both).
+        fn blocks_give_the_deques_bits(signals in tie_signals(), w in 1usize..60) {
+            for signal in &signals {
                 let mut raw = BlockExtremes::new(w);
-                let (mut max_side, mut min_side) = (SlidingMax::new(), SlidingMax::new());
-                for (i, &v) in signal.iter().enumerate() {
-                    prop_assert_eq!(blocks.push(v).to_bits(), deques.push(v).to_bits());
-                    prop_assert_eq!(blocks.current_bounds().map(f64::to_bits),
-                                    deques.current_bounds().map(f64::to_bits));
-                    let got = raw.push(v);
-                    if v.is_finite() {
-                        max_side.push(i as u64, v, DEQUE_CAP, w + 1);
-                        min_side.push(i as u64, -v, DEQUE_CAP, w + 1);
-                    }
-                    let start = (i as u64 + 1).saturating_sub(w as u64);
-                    max_side.expire(start);
-                    min_side.expire(start);
-                    let want = [max_side.fronts(), min_side.fronts()]
-                        .map(|f| f.map_or(f64::NEG_INFINITY, |(hi, _)| hi));
-                    prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
-                }
-                prop_assert_eq!(blocks.max_full_bounds().map(f64::to_bits),
-                                deques.max_full_bounds().map(f64::to_bits));
-                prop_assert!(!blocks.compressed() && !deques.compressed());
-                prop_assert!(blocks.heap_bytes() <= 16 * w, "{} > 16 x {w}", blocks.heap_bytes());
+                check_exact_path(signal, w, DEQUE_CAP, &mut |v| raw.push(v), 16)?;
+            }
+        }
+
+        #[test]
+        fn ring_deques_give_the_deques_bits(signals in tie_signals(), w in 8usize..=40) {
+            // With a cap of 8, windows of 8 to 40 samples take the ring.
+            for signal in &signals {
+                let mut raw = RingExtremes::new(w);
+                check_exact_path(signal, w, 8, &mut |v| raw.push(v), 12)?;
             }
         }
 
@@ -2102,6 +2186,87 @@ mod tests {
         );
         let noise = prop::collection::vec(-1e3..1e3f64, 1..2000);
         prop_oneof![ramp, ramp_noise, decaying, noise]
+    }
+
+    /// Few distinct finite values with both zeros (every tie), the same with a rare
+    /// non-finite sample (poisoned windows, and windows after them), and a smooth signal.
+    fn tie_signals() -> impl Strategy<Value = [Vec<f64>; 3]> {
+        let ties = prop::collection::vec(
+            prop::sample::select(vec![0.0, -0.0, 1.0, -1.0, 2.5]),
+            0..400,
+        );
+        let rare_bad = prop::collection::vec(
+            (
+                0usize..400,
+                prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]),
+            ),
+            0..3,
+        );
+        let smooth = prop::collection::vec(-3.0..3.0f64, 0..400);
+        (ties, rare_bad, smooth).prop_map(|(ties, rare_bad, smooth)| {
+            let mut poisoned = ties.clone();
+            for &(at, bad) in &rare_bad {
+                if at < poisoned.len() {
+                    poisoned[at] = bad;
+                }
+            }
+            [ties, poisoned, smooth]
+        })
+    }
+
+    /// The exact path `PeakToPeak::with_deque_cap(w, cap)` takes (blocks or ring), and `raw`,
+    /// its tracker alone, against the plain deques (exact here: `w + 1 <= DEQUE_CAP`): every
+    /// push and bound, the raw window maxima against the deques' fronts (the sign of a zero
+    /// shows which sample a tie kept: the newest, in both) and the record's maximum, bit for
+    /// bit; memory at most `bytes_per_sample x w`.
+    fn check_exact_path(
+        signal: &[f64],
+        w: usize,
+        cap: usize,
+        raw: &mut dyn FnMut(f64) -> [f64; 2],
+        bytes_per_sample: usize,
+    ) -> Result<(), TestCaseError> {
+        let mut fast = PeakToPeak::with_deque_cap(w, cap);
+        let mut deques = PeakToPeak::deques_only(w, DEQUE_CAP);
+        let path_ok = match &fast.extremes {
+            Extremes::Blocks(_) => bytes_per_sample == 16,
+            Extremes::Ring(_) => bytes_per_sample == 12,
+            Extremes::Deques { .. } => false,
+        };
+        prop_assert!(path_ok, "w {} cap {} took another path", w, cap);
+        let (mut max_side, mut min_side) = (SlidingMax::new(), SlidingMax::new());
+        for (i, &v) in signal.iter().enumerate() {
+            prop_assert_eq!(fast.push(v).to_bits(), deques.push(v).to_bits());
+            prop_assert_eq!(
+                fast.current_bounds().map(f64::to_bits),
+                deques.current_bounds().map(f64::to_bits)
+            );
+            let got = raw(v);
+            if v.is_finite() {
+                max_side.push(i as u64, v, DEQUE_CAP, w + 1);
+                min_side.push(i as u64, -v, DEQUE_CAP, w + 1);
+            }
+            let start = (i as u64 + 1).saturating_sub(w as u64);
+            max_side.expire(start);
+            min_side.expire(start);
+            let want = [max_side.fronts(), min_side.fronts()]
+                .map(|f| f.map_or(f64::NEG_INFINITY, |(hi, _)| hi));
+            prop_assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
+        }
+        prop_assert_eq!(
+            fast.max_full_bounds().map(f64::to_bits),
+            deques.max_full_bounds().map(f64::to_bits)
+        );
+        prop_assert!(!fast.compressed() && !deques.compressed());
+        prop_assert!(
+            fast.heap_bytes() <= bytes_per_sample * w,
+            "{} > {} x {}",
+            fast.heap_bytes(),
+            bytes_per_sample,
+            w
+        );
+        prop_assert!(fast.heap_bytes() as u64 <= PeakToPeak::heap_bound_bytes(w, cap));
+        Ok(())
     }
 
     /// Meter limits that put short test records on the bounded paths: deque cap `K`,
@@ -2241,9 +2406,10 @@ mod tests {
 
     #[test]
     fn memory_bound_does_not_grow_with_the_window() {
-        // Past K samples the deques stop growing and past R the RMS keeps at most NB blocks:
-        // a 1e5 s window at 1 ms costs what a 10 s one does, to within the blocks' rounding.
-        let small = JitterMeter::memory_bound_bytes(1e-3, &[10.0]).unwrap();
+        // Past 5 K samples the deques stop growing and past R the RMS keeps at most NB
+        // blocks: a 1e5 s window at 1 ms costs what a 20 s one does, to within the blocks'
+        // rounding.
+        let small = JitterMeter::memory_bound_bytes(1e-3, &[20.0]).unwrap();
         let huge = JitterMeter::memory_bound_bytes(1e-3, &[1e5]).unwrap();
         let block = std::mem::size_of::<Moments>() as u64;
         assert!(
@@ -2254,6 +2420,15 @@ mod tests {
         let fixed =
             (std::mem::size_of::<JitterMeter>() + std::mem::size_of::<MeterWindow>()) as u64;
         assert!(huge <= cap + fixed, "{huge} > {}", cap + fixed);
+        // The ring's windows (K to 5 K samples) never hold more than the capped deques.
+        let deques = PeakToPeak::heap_bound_bytes(RING_FACTOR * DEQUE_CAP + 1, DEQUE_CAP);
+        for w in [DEQUE_CAP, 3 * DEQUE_CAP, RING_FACTOR * DEQUE_CAP] {
+            let ring = PeakToPeak::heap_bound_bytes(w, DEQUE_CAP);
+            assert!(
+                ring == 12 * w as u64 && ring <= deques,
+                "w {w}: {ring} vs {deques}"
+            );
+        }
         assert!(JitterMeter::memory_bound_bytes(0.0, &[1.0]).is_err());
     }
 
