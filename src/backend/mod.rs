@@ -210,6 +210,59 @@ impl BatchSpec {
             .map(|(step, (&w, &z))| coef::pack(step, w, z))
             .collect()
     }
+
+    /// The packed coefficients ([`packed_coefficients`](Self::packed_coefficients)) of
+    /// case `case` alone, `[mode]`.
+    pub fn packed_case_coefficients(&self, case: usize) -> Vec<[f64; coef::COUNT]> {
+        let n = self.n_modes;
+        let (omega, zeta) = (
+            &self.omega[case * n..(case + 1) * n],
+            &self.zeta[case * n..(case + 1) * n],
+        );
+        omega
+            .iter()
+            .zip(zeta)
+            .map(|(&w, &z)| coef::pack(&discretize(w, z, self.dt, self.hold), w, z))
+            .collect()
+    }
+
+    /// The distinct modal models among the cases: `(first, set_of)`, `first[s]` the first
+    /// case of coefficient set `s`, `set_of[c]` the set of case `c` (sets in order of first
+    /// appearance). Cases whose frequencies and damping ratios are the same bits share a
+    /// set: the coefficients are a function of those, `dt` and `hold` alone. In a study that
+    /// is a case and its uncompensated twin, or every truth of a predictor sweep, so a
+    /// backend that keeps one copy a set holds half or less.
+    pub fn coefficient_sets(&self) -> (Vec<usize>, Vec<usize>) {
+        use std::collections::HashMap;
+        use std::hash::{Hash, Hasher};
+        let n = self.n_modes;
+        let row = |c: usize| {
+            (
+                &self.omega[c * n..(c + 1) * n],
+                &self.zeta[c * n..(c + 1) * n],
+            )
+        };
+        let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        let mut by_hash: HashMap<u64, Vec<usize>> = HashMap::new();
+        let (mut first, mut set_of) = (Vec::new(), Vec::with_capacity(self.n_cases));
+        for c in 0..self.n_cases {
+            let (w, z) = row(c);
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            w.iter().chain(z).for_each(|x| x.to_bits().hash(&mut h));
+            let sets = by_hash.entry(h.finish()).or_default();
+            let found = sets.iter().copied().find(|&s| {
+                let (w0, z0) = row(first[s]);
+                same(w, w0) && same(z, z0)
+            });
+            let s = found.unwrap_or_else(|| {
+                first.push(c);
+                sets.push(first.len() - 1);
+                first.len() - 1
+            });
+            set_of.push(s);
+        }
+        (first, set_of)
+    }
 }
 
 /// What a backend is: shown by `--backend auto`, `validate` and `bench`.

@@ -161,8 +161,11 @@ impl Backend for CpuBackend {
 struct LaneBatch<T: Real, const L: usize> {
     spec: BatchSpec,
     dims: Dims,
-    /// `[case][group][N_COEF]`.
+    /// `[set][group][N_COEF]`: one set for the cases of each distinct modal model
+    /// ([`BatchSpec::coefficient_sets`]).
     coef: Vec<[T; L]>,
+    /// The coefficient set of each case.
+    coef_set: Vec<usize>,
     /// `[set][group][m + p]`: one set when both shapes are shared, else one per case.
     shapes: Vec<[T; L]>,
     /// `[case][group][q, q']`.
@@ -200,10 +203,12 @@ impl<T: Real, const L: usize> LaneBatch<T, L> {
         // The shape-specialised copy where there is one: the same bits, fewer loads.
         let kernel = kernels.for_shape(dims.shape());
 
-        let mut coef = vec![[T::ZERO; L]; b * groups * N_COEF];
-        for (i, mut values) in spec.packed_coefficients().into_iter().enumerate() {
-            let (case, mode) = (i / n, i % n);
-            let base = (case * groups + mode / L) * N_COEF;
+        let (first, coef_set) = spec.coefficient_sets();
+        let mut coef = vec![[T::ZERO; L]; first.len() * groups * N_COEF];
+        let packed = first.iter().flat_map(|&c| spec.packed_case_coefficients(c));
+        for (i, mut values) in packed.enumerate() {
+            let (set, mode) = (i / n, i % n);
+            let base = (set * groups + mode / L) * N_COEF;
             // The kernel adds the acceleration terms with FMAs: it wants them negated
             // (negation is exact, so the same numbers as the reference's subtraction).
             for at in [coef::TWO_ZETA_OMEGA, coef::OMEGA_SQ] {
@@ -241,6 +246,7 @@ impl<T: Real, const L: usize> LaneBatch<T, L> {
             spec: spec.clone(),
             dims,
             coef,
+            coef_set,
             shapes,
             state: vec![[T::ZERO; L]; b * groups * 2],
             out_row,
@@ -272,6 +278,7 @@ impl<T: Real, const L: usize> Batch for LaneBatch<T, L> {
         let job = Job {
             dims: self.dims,
             coef: &self.coef,
+            coef_set: &self.coef_set,
             shapes: &self.shapes,
             per_case_shapes: self.shapes.len() > groups * self.dims.shape_rows(),
             kernel: self.kernel,
@@ -394,6 +401,7 @@ fn split_mut(v: &mut [f64], n: usize, len: usize) -> Vec<&mut [f64]> {
 struct Job<'a, T: Real, const L: usize> {
     dims: Dims,
     coef: &'a [[T; L]],
+    coef_set: &'a [usize],
     shapes: &'a [[T; L]],
     per_case_shapes: bool,
     kernel: TileFn<T, L>,
@@ -425,7 +433,8 @@ impl<T: Real, const L: usize> Job<'_, T, L> {
             .iter()
             .map(|&x| T::from_f64(x))
             .collect();
-        let cf = &self.coef[case * groups * N_COEF..(case + 1) * groups * N_COEF];
+        let set = self.coef_set[case];
+        let cf = &self.coef[set * groups * N_COEF..(set + 1) * groups * N_COEF];
         let set = if self.per_case_shapes { case } else { 0 };
         let sh = &self.shapes[set * groups * rows..(set + 1) * groups * rows];
         let first = slices.start * sg;
@@ -506,6 +515,54 @@ mod tests {
             outputs.extend(y);
         }
         (outputs, batch.state().unwrap())
+    }
+
+    #[test]
+    fn cases_of_one_model_share_its_coefficients() {
+        // Cases 0 and 2 have one model; case 3 is case 1 with one damping ratio one ulp up.
+        let (b, n, m) = (4, 37, 3);
+        let mut rng = fixtures::stream(11);
+        let mut spec = fixtures::RandomBatch::new(b, n, m, 4).spec(&mut rng);
+        for v in [&mut spec.omega, &mut spec.zeta] {
+            v.copy_within(0..n, 2 * n);
+            v.copy_within(n..2 * n, 3 * n);
+        }
+        spec.zeta[3 * n + 5] = spec.zeta[3 * n + 5].next_up();
+        assert_eq!(spec.coefficient_sets(), (vec![0, 1, 3], vec![0, 1, 0, 2]));
+        let p = spec.n_outputs();
+        let steps = 50;
+        let u = fixtures::sym_vec(&mut rng, b * (steps + 1) * m);
+        let state0 = fixtures::sym_vec(&mut rng, b * n * 2);
+        for precision in [Precision::F64, Precision::F32] {
+            let backend = CpuBackend::new(precision, Some(2));
+            let mut batch = backend.create_batch(&spec).unwrap();
+            batch.set_state(&state0).unwrap();
+            let mut y = vec![0.0; b * steps * p];
+            batch.advance(steps, &u, &mut y).unwrap();
+            // Each case alone: a batch's outputs do not depend on the other cases in it.
+            for c in 0..b {
+                let alone = BatchSpec {
+                    n_cases: 1,
+                    omega: spec.omega[c * n..(c + 1) * n].to_vec(),
+                    zeta: spec.zeta[c * n..(c + 1) * n].to_vec(),
+                    ..spec.clone()
+                };
+                let mut one = backend.create_batch(&alone).unwrap();
+                one.set_state(&state0[c * n * 2..(c + 1) * n * 2]).unwrap();
+                let mut y1 = vec![0.0; steps * p];
+                one.advance(
+                    steps,
+                    &u[c * (steps + 1) * m..(c + 1) * (steps + 1) * m],
+                    &mut y1,
+                )
+                .unwrap();
+                let yc = &y[c * steps * p..(c + 1) * steps * p];
+                assert!(
+                    yc.iter().zip(&y1).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "case {c}, {precision:?}"
+                );
+            }
+        }
     }
 
     #[test]
