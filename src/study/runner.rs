@@ -28,6 +28,7 @@ use crate::scenario::Compensation;
 use super::definition::{
     build_group_study, fmt_num, identification_noise_seed, CaseInstance, Kind, Plan, PredictorKind,
 };
+use super::sha256::Sha256;
 use super::summary::{write_outputs, Requirement, SummarySpec, Table};
 
 /// Format tag of `study.json`.
@@ -383,6 +384,17 @@ fn p2p(o: &[Vec<crate::jitter::WindowJitter>]) -> Jitter {
         .collect()
 }
 
+/// The cache key of an uncompensated run: the SHA-256 of its group and spec as `Debug`
+/// prints them, streamed into the hash. (The printed spec itself was the key before: with a
+/// per-mode frequency map it runs to 13 kB on the EOS model, kept twice a case while a batch
+/// runs and up to 100,000 times in the cache.)
+fn twin_key(group: &[u64], t: &CaseSpec) -> String {
+    use std::fmt::Write;
+    let mut h = Sha256::new();
+    write!(h, "{group:?}|{t:?}").expect("hashing into memory cannot fail");
+    h.hex()
+}
+
 /// The runs of one group: the uncompensated twins not yet cached (their cache keys, also
 /// recorded per case in `twin_keys`), then the compensated cases (their indices).
 fn group_specs(
@@ -396,7 +408,7 @@ fn group_specs(
     let mut new_twins: Vec<String> = Vec::new();
     for &i in members {
         let t = twin(&cases[i].spec);
-        let key = format!("{group:?}|{t:?}");
+        let key = twin_key(group, &t);
         if !cached.contains_key(&key) && !new_twins.contains(&key) {
             new_twins.push(key.clone());
             specs.push(t);

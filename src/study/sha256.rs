@@ -125,6 +125,14 @@ impl Sha256 {
     }
 }
 
+/// Hashes formatted text as it is written (`write!(hash, ...)`), without building the string.
+impl std::fmt::Write for Sha256 {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        self.update(s.as_bytes());
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,5 +170,19 @@ mod tests {
             h.hex(),
             "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0"
         );
+    }
+
+    #[test]
+    fn formatted_text_hashes_as_its_bytes() {
+        use std::fmt::Write;
+        let (head, tail) = (
+            "abcdbcdecdefdefgefghfghighijhijkijkljklm",
+            "klmnlmnomnopnopq",
+        );
+        let mut h = Sha256::new();
+        write!(h, "{head}{tail:?}").unwrap();
+        let mut want = Sha256::new();
+        want.update(b"abcdbcdecdefdefgefghfghighijhijkijkljklm\"klmnlmnomnopnopq\"");
+        assert_eq!(h.hex(), want.hex());
     }
 }
