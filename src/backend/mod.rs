@@ -204,10 +204,8 @@ impl BatchSpec {
     /// The coefficients of every case and mode, `[case][mode]`, packed by [`coef::pack`]
     /// (what every backend uploads, in its precision).
     pub fn packed_coefficients(&self) -> Vec<[f64; coef::COUNT]> {
-        self.step_coefficients()
-            .iter()
-            .zip(self.omega.iter().zip(&self.zeta))
-            .map(|(step, (&w, &z))| coef::pack(step, w, z))
+        (0..self.n_cases)
+            .flat_map(|case| self.packed_case_coefficients(case))
             .collect()
     }
 
