@@ -1598,7 +1598,7 @@ impl Plan {
                     for (k, &m) in modes.iter().enumerate() {
                         let f = value_of(k);
                         if matches!(model, Which::Truth | Which::Both) {
-                            spec.truth_frequency_factor.insert(m, f);
+                            std::sync::Arc::make_mut(&mut spec.truth_frequency_factor).insert(m, f);
                         }
                         match model {
                             Which::Predictor => {

@@ -75,7 +75,7 @@ fn reduce(study: &mut Study, case: &mut CaseSpec, selection: &str) {
     study.locked = remap(&study.locked);
     case.predictor_modes = remap(&case.predictor_modes);
     case.predictor_frequency_factor = remap_map(&case.predictor_frequency_factor);
-    case.truth_frequency_factor = remap_map(&case.truth_frequency_factor);
+    case.truth_frequency_factor = remap_map(&case.truth_frequency_factor).into();
     case.truth_mode_damping = remap_map(&case.truth_mode_damping);
     case.predictor_mode_damping = remap_map(&case.predictor_mode_damping);
     assert!(!case.predictor_modes.is_empty());

@@ -344,7 +344,7 @@ fn scenario_case(truth: &ModalModel, sc: &Scenario, place: &str) -> Result<CaseS
         inertia_factor: m.inertia_factor,
         assumed_inertia_factor: m.assumed_inertia_factor.unwrap_or(m.inertia_factor),
         feedback_rate_hz: m.feedback_rate_hz,
-        truth_frequency_factor: BTreeMap::new(),
+        truth_frequency_factor: Default::default(),
         truth_mode_damping: BTreeMap::new(),
         predictor_mode_damping: BTreeMap::new(),
         identified: None,

@@ -210,8 +210,9 @@ pub struct CaseSpec {
     // Empty maps leave a case exactly as without them.
     /// True over nominal (model) frequency, per truth mode (0-based). The predictor's
     /// frequencies stay `nominal x predictor_frequency_factor`: a truth-only factor is a
-    /// knowledge error.
-    pub truth_frequency_factor: BTreeMap<usize, f64>,
+    /// knowledge error. Shared (`Arc`): a Monte Carlo's map holds every flexible mode, and a
+    /// case, its uncompensated twin and the batch's copy of the case would each hold one.
+    pub truth_frequency_factor: std::sync::Arc<BTreeMap<usize, f64>>,
     /// Damping of individual truth modes, overriding `truth_damping` for them.
     pub truth_mode_damping: BTreeMap<usize, f64>,
     /// Damping of individual predictor modes, overriding `predictor_damping` for them.
@@ -242,7 +243,7 @@ impl CaseSpec {
             inertia_factor: 1.0,
             assumed_inertia_factor: 1.0,
             feedback_rate_hz: 100.0,
-            truth_frequency_factor: BTreeMap::new(),
+            truth_frequency_factor: Default::default(),
             truth_mode_damping: BTreeMap::new(),
             predictor_mode_damping: BTreeMap::new(),
             identified: None,
@@ -315,7 +316,7 @@ impl Study {
     fn truth_modes(&self, case: &CaseSpec) -> (Vec<f64>, Vec<f64>) {
         let m = &self.truth;
         let mut omega = m.omega.clone();
-        for (&i, &f) in &case.truth_frequency_factor {
+        for (&i, &f) in case.truth_frequency_factor.iter() {
             omega[i] *= f;
         }
         let mut zeta = match case.truth_damping {
