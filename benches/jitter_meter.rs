@@ -4,9 +4,9 @@
 //!
 //! This is the work `mmcsim bench` does beside the integrator for each LOS row, case and
 //! step: on an f32 bench it weighed about half the kernel (docs/benchmarks.md). Both its
-//! windows run on blocks (shorter than `DEQUE_CAP`); a study's 9 s window and the report's
-//! longer ones run on deques and are timed by `cargo run --release --example
-//! jitter_throughput`. The bank runs on rayon's default pool: its rate scales with the cores.
+//! windows run on blocks (shorter than `DEQUE_CAP`); a study's 9 s window (on the ring of
+//! `RING_FACTOR`) and the report's longer ones (on capped deques) are timed by `cargo run
+//! --release --example jitter_throughput`. The bank runs on rayon's default pool: its rate scales with the cores.
 //!
 //! `cargo bench --bench jitter_meter`
 

@@ -76,7 +76,7 @@ pub const DEQUE_CAP: usize = 2048;
 /// monotonic deques of positions in a ring of the window's samples ([`PeakToPeak`]):
 /// `12 w` bytes, fixed from the start, no more than the capped deques may hold
 /// (`2 x 2 x (K + 1) x 16` bytes, `12 w` at most that for `w <= 5.33 (K + 1)`). At
-/// 1 ms that is every window up to 10.24 s, the report's 9 s one included.
+/// 1 ms that is every window from 2.047 s up to 10.239 s, the report's 9 s one included.
 pub const RING_FACTOR: usize = 5;
 
 /// Longest window, in samples, whose RMS is computed exactly (sliding Welford
@@ -385,9 +385,9 @@ const RING_MAX_SLOTS: usize = 1 << 16;
 /// Sample `i` goes to slot `i % w`, and the sample it replaces, `i - w`, is the one that
 /// leaves the window: if a deque still holds it, it is that deque's front (entries are in
 /// sample order, and none is older than `i - w`), so a front equal to the slot expires.
-/// A deque never holds more than the `w` samples of a window, so both are allocated once,
-/// at `w` slots, and never grow or compress: **exact for every signal**, in a fixed
-/// `12 w` bytes (8 a sample of ring, 2 a slot of each deque) from the start, whatever the
+/// A deque never holds more than the `w` samples of a window, so both are allocated once, at
+/// construction, `w` slots each, and never grow or compress: **exact for every signal**, in a fixed
+/// `12 w` bytes (8 a sample of ring, 2 a slot of each deque) from construction on, whatever the
 /// record (the capped deques reach their bound only on slow drifts, and so later in a
 /// longer record). The pops and the ties are the deques' (`<=`: the newest of equal samples
 /// stays, on the minimum side compared as `-x`), so the result is theirs **bit for bit**.
@@ -558,7 +558,7 @@ impl PeakToPeak {
         // A deque holds at most w + 1 entries, so below the cap it would never compress.
         let extremes = if w < cap {
             Extremes::Blocks(BlockExtremes::new(w))
-        } else if w <= RING_FACTOR * cap && w <= RING_MAX_SLOTS {
+        } else if w <= RING_FACTOR.saturating_mul(cap) && w <= RING_MAX_SLOTS {
             Extremes::Ring(RingExtremes::new(w))
         } else {
             Extremes::deques()
@@ -566,8 +566,8 @@ impl PeakToPeak {
         Self::with_extremes(w, cap, extremes)
     }
 
-    /// A tracker on monotonic deques whatever the window (the path of windows of at least
-    /// the cap), for tests that compare it with the blocks.
+    /// A tracker on monotonic deques whatever the window (the path of windows of more than
+    /// [`RING_FACTOR`] times the cap), for tests that compare the blocks and the ring with it.
     #[cfg(test)]
     fn deques_only(window_samples: usize, cap: usize) -> Self {
         Self::with_extremes(window_samples.max(1), cap.max(2), Extremes::deques())
@@ -721,7 +721,7 @@ impl PeakToPeak {
     /// `12 w` bytes; beyond, two sides of two deques of `K + 1` entries.
     pub fn heap_bound_bytes(window_samples: usize, cap: usize) -> u64 {
         let (w, cap) = (window_samples.max(1), cap.max(2));
-        if (cap..=(RING_FACTOR * cap).min(RING_MAX_SLOTS)).contains(&w) {
+        if (cap..=RING_FACTOR.saturating_mul(cap).min(RING_MAX_SLOTS)).contains(&w) {
             return RingExtremes::bound_bytes(w);
         }
         let deques_per_side = if w >= cap { 2 } else { 1 };

@@ -175,14 +175,15 @@ mod tests {
     #[test]
     fn formatted_text_hashes_as_its_bytes() {
         use std::fmt::Write;
-        let (head, tail) = (
-            "abcdbcdecdefdefgefghfghighijhijkijkljklm",
-            "klmnlmnomnopnopq",
-        );
+        // Many small writes across several 64-byte blocks, as `Debug` of a large spec does.
+        let values: Vec<f64> = (0..40).map(|k| k as f64 / 7.0).collect();
         let mut h = Sha256::new();
-        write!(h, "{head}{tail:?}").unwrap();
+        let head = "abc";
+        write!(h, "{head}|{values:?}").unwrap();
+        let text = format!("abc|{values:?}");
+        assert!(text.len() > 3 * 64);
         let mut want = Sha256::new();
-        want.update(b"abcdbcdecdefdefgefghfghighijhijkijkljklm\"klmnlmnomnopnopq\"");
+        want.update(text.as_bytes());
         assert_eq!(h.hex(), want.hex());
     }
 }
