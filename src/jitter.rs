@@ -394,10 +394,8 @@ const RING_MAX_SLOTS: usize = 1 << 16;
 /// Non-finite samples are written to the ring but kept out of the deques, as there.
 #[derive(Debug, Clone)]
 struct RingExtremes {
-    /// The latest `w` samples, sample `i` in slot `i % w`.
-    samples: Vec<f64>,
-    /// Slot of the next sample.
-    slot: usize,
+    /// The latest `w` samples, sample `i` in slot `i % w`, allocated at once.
+    samples: SampleRing,
     /// Slots of the maximum's deque, oldest first (values strictly decreasing).
     max_q: VecDeque<u16>,
     /// Slots of the minimum's deque, oldest first (values strictly increasing).
@@ -412,8 +410,7 @@ impl RingExtremes {
             "ring slots of a {w}-sample window do not fit u16"
         );
         Self {
-            samples: vec![0.0; w],
-            slot: 0,
+            samples: SampleRing::allocated(w),
             max_q: VecDeque::with_capacity(w),
             min_q: VecDeque::with_capacity(w),
         }
@@ -423,17 +420,16 @@ impl RingExtremes {
     /// samples so far while fewer than `w` have come; `-inf` for a side with no finite sample
     /// in the window), as [`BlockExtremes::push`].
     fn push(&mut self, x: f64) -> [f64; 2] {
-        let s = self.slot;
-        let at = s as u16;
-        // Sample i - w, in slot s, leaves the window ending at sample i.
+        let at = self.samples.next as u16;
+        // Sample i - w, in slot `next`, leaves the window ending at sample i.
         for q in [&mut self.max_q, &mut self.min_q] {
             if q.front() == Some(&at) {
                 q.pop_front();
             }
         }
-        self.samples[s] = x;
+        self.samples.push(x);
         if x.is_finite() {
-            let v = &self.samples;
+            let v = &self.samples.buf;
             while self.max_q.back().is_some_and(|&j| v[j as usize] <= x) {
                 self.max_q.pop_back();
             }
@@ -445,20 +441,15 @@ impl RingExtremes {
             }
             self.min_q.push_back(at);
         }
-        self.slot = if s + 1 == self.samples.len() {
-            0
-        } else {
-            s + 1
-        };
         let front = |q: &VecDeque<u16>, sign: f64| {
             q.front()
-                .map_or(f64::NEG_INFINITY, |&j| sign * self.samples[j as usize])
+                .map_or(f64::NEG_INFINITY, |&j| sign * self.samples.buf[j as usize])
         };
         [front(&self.max_q, 1.0), front(&self.min_q, -1.0)]
     }
 
     fn heap_bytes(&self) -> usize {
-        self.samples.capacity() * std::mem::size_of::<f64>()
+        self.samples.heap_bytes()
             + (self.max_q.capacity() + self.min_q.capacity()) * std::mem::size_of::<u16>()
     }
 
@@ -466,6 +457,12 @@ impl RingExtremes {
     fn bound_bytes(w: usize) -> u64 {
         (w * (std::mem::size_of::<f64>() + 2 * std::mem::size_of::<u16>())) as u64
     }
+}
+
+/// The exact trackers' `[max, -min]` as the deques' `(upper, lower)` fronts of each side
+/// (equal bounds: exact).
+fn exact_fronts([max, neg_min]: [f64; 2]) -> Option<((f64, f64), (f64, f64))> {
+    Some(((max, max), (neg_min, neg_min)))
 }
 
 /// How a [`PeakToPeak`] keeps its window maxima.
@@ -609,14 +606,8 @@ impl PeakToPeak {
             self.last_bad = Some(i);
         }
         let fronts = match &mut self.extremes {
-            Extremes::Blocks(b) => {
-                let [max, neg_min] = b.push(x);
-                Some(((max, max), (neg_min, neg_min)))
-            }
-            Extremes::Ring(r) => {
-                let [max, neg_min] = r.push(x);
-                Some(((max, max), (neg_min, neg_min)))
-            }
+            Extremes::Blocks(b) => exact_fronts(b.push(x)),
+            Extremes::Ring(r) => exact_fronts(r.push(x)),
             Extremes::Deques { max_side, min_side } => {
                 if x.is_finite() {
                     max_side.push(i, x, self.cap, self.max_len);
@@ -1144,6 +1135,14 @@ impl SampleRing {
             buf: Vec::new(),
             cap,
             next: 0,
+        }
+    }
+
+    /// A ring whose `cap` slots are allocated at once: it never grows (fixed memory).
+    fn allocated(cap: usize) -> Self {
+        Self {
+            buf: Vec::with_capacity(cap),
+            ..Self::new(cap)
         }
     }
 

@@ -37,7 +37,7 @@ pub mod simd;
 pub use self::reference::ReferenceBackend;
 pub use self::simd::CpuBackend;
 
-use crate::discretize::{discretize, Hold, StepCoefficients};
+use crate::discretize::{discretize, Hold};
 use crate::error::{Error, Result};
 
 /// Floating-point precision of a backend's state and arithmetic.
@@ -190,15 +190,6 @@ impl BatchSpec {
             }
         }
         Ok(())
-    }
-
-    /// The exact step coefficients of every case and mode, `[case][mode]`, computed in f64.
-    pub fn step_coefficients(&self) -> Vec<StepCoefficients> {
-        self.omega
-            .iter()
-            .zip(&self.zeta)
-            .map(|(&w, &z)| discretize(w, z, self.dt, self.hold))
-            .collect()
     }
 
     /// The coefficients of every case and mode, `[case][mode]`, packed by [`coef::pack`]

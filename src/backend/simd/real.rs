@@ -1,7 +1,7 @@
 //! The floating-point element type of the fast CPU backend: `f32` or `f64`.
 //!
 //! Coefficients are always computed in f64 ([`crate::backend::BatchSpec`] via
-//! `step_coefficients`) and converted once; only the per-step arithmetic runs
+//! `packed_case_coefficients`) and converted once; only the per-step arithmetic runs
 //! in `T`.
 
 use std::ops::{Add, Mul, Neg, Sub};
